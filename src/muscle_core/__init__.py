@@ -1,0 +1,33 @@
+"""muscle-core: dynamical stability of Hill-type skeletal-muscle models.
+
+Almonacid, Nigam and Wakeling, "On the dynamical stability of skeletal muscle". The
+modules follow the paper: curves and material (the forces), muscle (the Hill force and
+its static curve), chain (the N-segment isometric chain), stability (its spectra),
+continuum (Claim 1), scaling (Re_MSK). Nothing here imports Panel.
+"""
+
+from .chain import Chain, SimulationResult, simulate
+from .curves import FAMILIES, get_family
+from .material import NeoHookean
+from .muscle import Muscle
+from .scaling import re_msk
+from .stability import damped_spectrum, measured_growth_rate, report, undamped_spectrum, verdict
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "FAMILIES",
+    "Chain",
+    "Muscle",
+    "NeoHookean",
+    "SimulationResult",
+    "__version__",
+    "damped_spectrum",
+    "get_family",
+    "measured_growth_rate",
+    "re_msk",
+    "report",
+    "simulate",
+    "undamped_spectrum",
+    "verdict",
+]

@@ -1,0 +1,288 @@
+"""The isometric chain: N contractile segments and N - 1 point masses at fixed length.
+
+Paper, eqs. odes_hill_only / odes_hill_stabilized:
+
+    m_i u_i'' = F(l_{i+1}, e_{i+1}) - F(l_i, e_i),   i = 1 .. N - 1,
+    l_i = lambda_M + (u_i - u_{i-1}) / l_s,   e_i = (d l_i / dt) / eps0,   u_0 = u_N = 0,
+
+with l_s = L_opt / N and m_i = m / (N - 1). The initial perturbation follows DESIGN.md:
+u_i(0) = eta_i l_s, eta = default_rng(seed).uniform(-a, a, N - 1), velocities zero.
+
+The integrator works on the scaled state x_i = u_i / l_s, w_i = v_i / (l_s eps0),
+interleaved as (x_1, w_1, x_2, w_2, ...), so that the Jacobian is banded with three
+sub- and two super-diagonals, whatever N. ``model="overdamped"`` drops inertia (the
+Re_MSK -> 0 limit) and solves the force balance F(l_i, e_i) = T(t), sum e_i = 0 instead.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import param
+from numpy.typing import NDArray
+
+from .integrate import LBAND, UBAND, Integration, integrate
+from .muscle import Muscle
+
+__all__ = ["DEFAULT_RTOL", "MAX_SEGMENTS", "Chain", "ChainODE", "SimulationResult", "simulate"]
+
+Array = NDArray[np.float64]
+
+MAX_SEGMENTS = 100_000
+DEFAULT_RTOL = 1e-4
+
+
+class Chain(param.Parameterized):
+    """The isometric chain experiment of the paper (its Section 2.1), SI units."""
+
+    muscle = param.ClassSelector(class_=Muscle, doc="Material and physical constants.")
+    lambda_m = param.Number(1.15, bounds=(0.4, 1.8), doc="Whole-muscle stretch lambda_M.")
+    segments = param.Integer(17, bounds=(3, MAX_SEGMENTS), doc="Number of segments N.")
+    perturbation = param.Number(
+        0.01,
+        bounds=(0.0, 0.1),
+        inclusive_bounds=(False, True),
+        doc="Amplitude a of the initial displacements, in units of l_s.",
+    )
+    seed = param.Integer(0, bounds=(0, 2**32 - 1), doc="Seed of the initial perturbation.")
+    t_end = param.Number(
+        6.0, bounds=(0.0, 1e4), inclusive_bounds=(False, True), doc="Muscle time to run, s."
+    )
+    frames = param.Integer(201, bounds=(2, 100_001), doc="Number of stored output times.")
+    model = param.Selector(
+        default="inertial", objects=["inertial", "overdamped"], doc="With or without inertia."
+    )
+
+    def __init__(self, muscle: Muscle | None = None, **params: object) -> None:
+        super().__init__(muscle=muscle if muscle is not None else Muscle(), **params)
+
+    @property
+    def segment_length(self) -> float:
+        """Optimal segment length l_s = L_opt / N, m."""
+        return self.muscle.length / self.segments
+
+    @property
+    def node_mass(self) -> float:
+        """Point mass m_i = m / (N - 1), kg."""
+        return self.muscle.mass / (self.segments - 1)
+
+    def initial_displacement(self) -> Array:
+        """eta_i = u_i(0) / l_s, exactly ``default_rng(seed).uniform(-a, a, N - 1)``."""
+        rng = np.random.default_rng(self.seed)
+        return rng.uniform(-self.perturbation, self.perturbation, self.segments - 1)
+
+    def initial_stretch(self) -> Array:
+        eta = np.concatenate(([0.0], self.initial_displacement(), [0.0]))
+        return self.lambda_m + np.diff(eta)
+
+
+class ChainODE:
+    """Right-hand side and analytic banded Jacobian of the scaled inertial chain.
+
+    State y = (x_1, w_1, ..., x_{N-1}, w_{N-1}); t in seconds.
+        dx_i/dt = eps0 w_i,   dw_i/dt = g (F_{i+1} - F_i) / F0,   g = F0 / (m_i l_s eps0).
+    """
+
+    def __init__(self, chain: Chain) -> None:
+        mu = chain.muscle
+        fam = mu.family
+        self.n = chain.segments
+        self.size = 2 * (self.n - 1)
+        self.lambda_m = chain.lambda_m
+        self.eps0 = mu.eps0
+        self.gain = mu.f0 / (chain.node_mass * chain.segment_length * mu.eps0)
+        self._fa, self._fp, self._fv = fam.active, fam.passive, fam.velocity
+        self._fa_value, self._fp_value, self._fv_value = (
+            fam.active.value,
+            fam.passive.value,
+            fam.velocity.value,
+        )
+        self._base = mu.base
+        self._chi, self._act = mu.chi_bm, mu.activation
+        self._pad = np.zeros(2 * self.n + 2)
+
+    # -- helpers ---------------------------------------------------------------------
+    def stretch_rate(self, y: Array) -> tuple[Array, Array]:
+        """Stretch l_i and normalised strain rate e_i of every segment (length N)."""
+        p = self._pad
+        p[2:-2] = y
+        lam = p[2::2] - p[0:-2:2]
+        lam += self.lambda_m
+        e = p[3::2] - p[1:-2:2]
+        return lam, e
+
+    def force(self, lam: Array, e: Array) -> Array:
+        """F / F0 of every segment."""
+        chi = self._chi
+        hill = self._fa_value(lam)
+        hill *= self._fv_value(e)
+        if self._act != 1.0:
+            hill *= self._act
+        hill += self._fp_value(lam)
+        if chi:
+            return (1.0 - chi) * hill + chi * self._base(lam)
+        return hill
+
+    def force_and_slopes(self, lam: Array, e: Array) -> tuple[Array, Array, Array]:
+        """(F, dF/dl, dF/de) / F0 of every segment."""
+        chi, act = self._chi, self._act
+        fa, dfa = self._fa.value_and_derivative(lam)
+        fp, dfp = self._fp.value_and_derivative(lam)
+        fv, dfv = self._fv.value_and_derivative(e)
+        f = act * fa * fv + fp
+        k = act * dfa * fv + dfp
+        c = act * fa * dfv
+        if chi:
+            fn, dfn = self._base.value_and_derivative(lam)
+            f = (1.0 - chi) * f + chi * fn
+            k = (1.0 - chi) * k + chi * dfn
+            c = (1.0 - chi) * c
+        return f, k, c
+
+    # -- right-hand side and Jacobian ----------------------------------------------------
+    def rhs(self, t: float, y: Array, out: Array | None = None) -> Array:
+        p = self._pad
+        p[2:-2] = y
+        lam = p[2::2] - p[0:-2:2]
+        lam += self.lambda_m
+        f = self.force(lam, p[3::2] - p[1:-2:2])
+        if out is None:
+            out = np.empty(self.size)
+        np.multiply(y[1::2], self.eps0, out=out[0::2])
+        f *= self.gain
+        np.subtract(f[1:], f[:-1], out=out[1::2])
+        return out
+
+    def jac_banded(self, t: float, y: Array) -> Array:
+        """Analytic Jacobian in LAPACK banded layout: ``ab[UBAND + i - j, j] = J[i, j]``.
+
+        Row 2i is dx_i/dt = eps0 w_i; row 2i+1 is dw_i/dt = g (F_{i+1} - F_i), where
+        segment i+1 depends on (x_{i+1} - x_i, w_{i+1} - w_i) and segment i on
+        (x_i - x_{i-1}, w_i - w_{i-1}). K = dF/dl and C = dF/de per segment.
+        """
+        lam, e = self.stretch_rate(y)
+        _, k, c = self.force_and_slopes(lam, e)
+        k *= self.gain
+        c *= self.gain
+        ab = np.zeros((LBAND + UBAND + 1, self.size))
+        ab[1, 1::2] = self.eps0  # dx_i/dw_i
+        ab[3, 0::2] = -(k[1:] + k[:-1])  # dw_i/dx_i
+        ab[2, 1::2] = -(c[1:] + c[:-1])  # dw_i/dw_i
+        ab[1, 2::2] = k[1:-1]  # dw_i/dx_{i+1}
+        ab[0, 3::2] = c[1:-1]  # dw_i/dw_{i+1}
+        ab[5, 0:-2:2] = k[1:-1]  # dw_i/dx_{i-1}
+        ab[4, 1:-2:2] = c[1:-1]  # dw_i/dw_{i-1}
+        return ab
+
+
+@dataclass
+class SimulationResult:
+    """Outcome of :func:`simulate`, in the manner of ``scipy.integrate.solve_ivp``.
+
+    t : output times, s, shape (frames,).
+    stretch : l_i(t), shape (frames, N).
+    strain_rate : e_i(t) = (d l_i/dt) / eps0, shape (frames, N).
+    force : F(l_i, e_i), N, shape (frames, N).
+    success, message : whether the solver reached t_end, and why not if it did not.
+    method : the integrator used; n_steps, n_rhs, n_jac : its work; wall_time : s.
+    """
+
+    t: Array
+    stretch: Array
+    strain_rate: Array
+    force: Array
+    success: bool
+    message: str
+    method: str
+    n_steps: int
+    n_rhs: int
+    n_jac: int
+    wall_time: float
+    chain: Chain = field(repr=False)
+
+    @property
+    def spread(self) -> Array:
+        """Standard deviation of the stretches at each output time."""
+        return self.stretch.std(axis=1)
+
+    @property
+    def stretch_final(self) -> Array:
+        return self.stretch[-1]
+
+    def solver_info(self) -> dict[str, object]:
+        return {
+            "name": self.method,
+            "success": self.success,
+            "message": self.message,
+            "steps": self.n_steps,
+            "rhs_evaluations": self.n_rhs,
+            "jacobian_evaluations": self.n_jac,
+            "wall_seconds": self.wall_time,
+        }
+
+
+def simulate(
+    chain: Chain,
+    *,
+    method: str = "cvode",
+    rtol: float = DEFAULT_RTOL,
+    atol: float | None = None,
+    max_steps: int = 500_000,
+) -> SimulationResult:
+    """Integrate the chain from its perturbed start to ``chain.t_end``.
+
+    method : ``"cvode"`` (SUNDIALS BDF with the analytic banded Jacobian; the default,
+        measured fastest in benchmarks/), or scipy's ``"bdf"``, ``"radau"`` or
+        ``"lsoda"``, each with the same analytic Jacobian. The overdamped model is not
+        stiff; it always uses RK45 (its own tolerances default to 1e-6 / 1e-9).
+    rtol : relative tolerance.
+    atol : absolute tolerance on the scaled state; the default is 1e-6 on displacements
+        (in units of l_s, i.e. of stretch) and 1e-5 on velocities (in units of
+        l_s eps0, i.e. of normalised strain rate), whose errors reach the stretches only
+        through an integral over the step.
+
+    A solver failure does not raise: the result says ``success=False`` and why, with
+    the frames it reached.
+    """
+    if chain.model == "overdamped":
+        from .overdamped import simulate_overdamped
+
+        return simulate_overdamped(
+            chain, rtol=1e-6 if rtol == DEFAULT_RTOL else rtol, atol=1e-9 if atol is None else atol
+        )
+    ode = ChainODE(chain)
+    t_eval = np.linspace(0.0, chain.t_end, chain.frames)
+    y0 = np.zeros(ode.size)
+    y0[0::2] = chain.initial_displacement()
+    if atol is None:
+        tol = np.empty(ode.size)
+        tol[0::2], tol[1::2] = 1e-6, 1e-5
+    else:
+        tol = np.full(ode.size, float(atol))
+    start = time.perf_counter()
+    try:
+        run = integrate(ode, t_eval, y0, method=method, rtol=rtol, atol=tol, max_steps=max_steps)
+    except (RuntimeError, FloatingPointError) as exc:
+        run = Integration(t_eval[:1], y0[None, :], False, f"solver failed: {exc}", method, 0, 0, 0)
+    wall = time.perf_counter() - start
+    lam = np.empty((run.t.size, ode.n))
+    rate = np.empty((run.t.size, ode.n))
+    for j in range(run.t.size):
+        lam[j], rate[j] = ode.stretch_rate(run.y[j])
+    force = chain.muscle.force(lam, rate)
+    return SimulationResult(
+        run.t,
+        lam,
+        rate,
+        force,
+        run.success,
+        run.message,
+        run.method,
+        run.steps,
+        run.rhs_evaluations,
+        run.jacobian_evaluations,
+        wall,
+        chain,
+    )

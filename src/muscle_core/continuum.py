@@ -1,0 +1,182 @@
+"""The moving-end problem and its continuum limit (paper, Claim 1, eqs. continuum_model_1-3).
+
+The right end of the chain is a mass pulled by F_ext(t); every node i = 1 .. N carries
+m / N, the muscle starts unstretched (lambda = 1) and at rest, and u_0 = 0:
+
+    (m / L_opt) u_i'' = (F_{i+1} - F_i) / dx,   F_{N+1} := F_ext,   dx = L_opt / N,
+    l_i = 1 + (u_i - u_{i-1}) / dx.
+
+Claim 1 says this is a first-order method-of-lines discretisation of
+rho_{0,L} u_tt = F(l, e)_x with u(0) = 0 and F = F_ext at x = L_opt. The convergence
+study runs it for N = 16 .. 1024 and measures the order from successive differences of
+the end displacement, q_N - q_{2N}, which shrink like dx^p.
+
+The load here lowers F_ext smoothly from the isometric force at l = 1 by ``drop`` (10 %
+by default) over ``ramp`` seconds, so the muscle shortens onto its ascending limb: a
+stable problem. Pulled into the dip, the limit problem is ill-posed and no order exists.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .integrate import LBAND, UBAND, integrate
+from .muscle import Muscle
+
+__all__ = [
+    "ConvergenceStudy",
+    "MovingEnd",
+    "MovingEndODE",
+    "convergence_study",
+    "simulate_moving_end",
+]
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class MovingEnd:
+    """The moving-end experiment: N segments, a smooth drop of the end load, SI units."""
+
+    muscle: Muscle
+    segments: int = 64
+    drop: float = 0.1
+    ramp: float = 0.5
+    t_end: float = 1.0
+
+    def __post_init__(self) -> None:
+        if not 2 <= self.segments <= 100_000:
+            raise ValueError(f"segments must be in [2, 100000]; got {self.segments}")
+        if not (np.isfinite(self.drop) and 0.0 <= self.drop < 1.0):
+            raise ValueError(f"drop must be in [0, 1); got {self.drop}")
+        if not (np.isfinite(self.ramp) and self.ramp > 0.0):
+            raise ValueError(f"ramp must be > 0; got {self.ramp}")
+        if not (np.isfinite(self.t_end) and self.t_end > 0.0):
+            raise ValueError(f"t_end must be > 0; got {self.t_end}")
+
+    def load(self, t: float) -> float:
+        """F_ext(t) / F0: the isometric force at l = 1, lowered by a C1 smoothstep."""
+        s = min(max(t / self.ramp, 0.0), 1.0)
+        smooth = s * s * (3.0 - 2.0 * s)
+        return float(self.muscle.force(1.0, 0.0)) / self.muscle.f0 * (1.0 - self.drop * smooth)
+
+
+class MovingEndODE:
+    """Scaled moving-end chain: x_i = u_i / dx, w_i = v_i / (dx eps0), i = 1 .. N."""
+
+    def __init__(self, problem: MovingEnd) -> None:
+        mu = problem.muscle
+        fam = mu.family
+        self.problem = problem
+        self.n = problem.segments
+        self.size = 2 * self.n
+        dx = mu.length / self.n
+        self.eps0 = mu.eps0
+        self.gain = mu.f0 / (mu.mass / self.n * dx * mu.eps0)
+        self._fa, self._fp, self._fv = fam.active, fam.passive, fam.velocity
+        self._base, self._chi, self._act = mu.base, mu.chi_bm, mu.activation
+        self._pad = np.zeros(self.size + 2)
+
+    def stretch_rate(self, y: Array) -> tuple[Array, Array]:
+        p = self._pad
+        p[2:] = y
+        return 1.0 + p[2::2] - p[0:-2:2], p[3::2] - p[1:-2:2]
+
+    def _slopes(self, lam: Array, e: Array) -> tuple[Array, Array, Array]:
+        chi, act = self._chi, self._act
+        fa, dfa = self._fa.value_and_derivative(lam)
+        fp, dfp = self._fp.value_and_derivative(lam)
+        fv, dfv = self._fv.value_and_derivative(e)
+        fn, dfn = self._base.value_and_derivative(lam)
+        f = (1.0 - chi) * (act * fa * fv + fp) + chi * fn
+        k = (1.0 - chi) * (act * dfa * fv + dfp) + chi * dfn
+        c = (1.0 - chi) * act * fa * dfv
+        return f, k, c
+
+    def rhs(self, t: float, y: Array, out: Array | None = None) -> Array:
+        lam, e = self.stretch_rate(y)
+        f = self._slopes(lam, e)[0]
+        if out is None:
+            out = np.empty(self.size)
+        out[0::2] = self.eps0 * y[1::2]
+        nxt = np.append(f[1:], self.problem.load(t))
+        out[1::2] = self.gain * (nxt - f)
+        return out
+
+    def jac_banded(self, t: float, y: Array) -> Array:
+        """As ChainODE.jac_banded, without the missing segment N + 1 on the last node."""
+        lam, e = self.stretch_rate(y)
+        _, k, c = self._slopes(lam, e)
+        k, c = self.gain * k, self.gain * c
+        kn = np.append(k[1:], 0.0)  # segment i+1 of node i; the load does not move
+        cn = np.append(c[1:], 0.0)
+        ab = np.zeros((LBAND + UBAND + 1, self.size))
+        ab[1, 1::2] = self.eps0
+        ab[3, 0::2] = -(kn + k)
+        ab[2, 1::2] = -(cn + c)
+        ab[1, 2::2] = k[1:]
+        ab[0, 3::2] = c[1:]
+        ab[5, 0:-2:2] = k[1:]
+        ab[4, 1:-2:2] = c[1:]
+        return ab
+
+
+@dataclass(frozen=True)
+class MovingEndResult:
+    t: Array
+    stretch: Array
+    end_displacement: Array
+    success: bool
+    message: str
+
+
+def simulate_moving_end(
+    problem: MovingEnd, *, frames: int = 101, rtol: float = 1e-8, atol: float = 1e-11
+) -> MovingEndResult:
+    """Integrate the moving-end chain; ``end_displacement`` is u_N(t) in metres."""
+    ode = MovingEndODE(problem)
+    t_eval = np.linspace(0.0, problem.t_end, frames)
+    run = integrate(ode, t_eval, np.zeros(ode.size), rtol=rtol, atol=atol)
+    lam = np.array([ode.stretch_rate(y)[0] for y in run.y])
+    dx = problem.muscle.length / problem.segments
+    return MovingEndResult(run.t, lam, run.y[:, -2] * dx, run.success, run.message)
+
+
+@dataclass(frozen=True)
+class ConvergenceStudy:
+    """End displacement u_N(t_end) (m) per N, successive differences and orders.
+
+    orders[j] = log2(|q_j - q_{j+1}| / |q_{j+1} - q_{j+2}|) for N doubling; ``order`` is
+    the last (finest) estimate.
+    """
+
+    segments: list[int]
+    end_displacement: list[float]
+    differences: list[float]
+    orders: list[float]
+
+    @property
+    def order(self) -> float:
+        return self.orders[-1]
+
+
+def convergence_study(
+    muscle: Muscle | None = None,
+    segments: tuple[int, ...] = (16, 32, 64, 128, 256, 512, 1024),
+    **problem: float,
+) -> ConvergenceStudy:
+    """Run the moving-end problem for each N and measure the order of convergence."""
+    mu = muscle if muscle is not None else Muscle()
+    q = []
+    for n in segments:
+        res = simulate_moving_end(MovingEnd(mu, segments=n, **problem), frames=2)
+        if not res.success:
+            raise RuntimeError(f"moving-end run failed at N = {n}: {res.message}")
+        q.append(float(res.end_displacement[-1]))
+    d = [abs(a - b) for a, b in itertools.pairwise(q)]
+    orders = [float(np.log2(a / b)) for a, b in itertools.pairwise(d)]
+    return ConvergenceStudy(list(segments), q, d, orders)

@@ -1,0 +1,231 @@
+"""The muscle force F(lambda, eps_dot) and its static force-length curve.
+
+Paper, eqs. Hill_force_stability and force_hill_plus_bm, with an activation a:
+
+    F(l, e) = F0 { (1 - chi_BM) [a F_A(l) F_V(e) + F_P(l)] + chi_BM F_NH(l) }
+
+``l`` is stretch, ``e`` the paper's normalised strain rate (d l/dt) / eps0. Also here:
+the total force-length curve at e = 0, its dip (where it falls), the smallest chi_BM that
+removes every negative slope on l >= 1, and the part of a dip below l = 1, where F_NH is
+zero and no chi_BM can help.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+import param
+from numpy.typing import ArrayLike, NDArray
+from scipy.optimize import brentq, minimize_scalar
+
+from .curves import FAMILIES, CurveFamily, get_family
+from .material import LAME_CONVENTIONS, NeoHookean
+from .scaling import re_msk
+
+__all__ = ["CriticalChi", "Muscle", "StaticCurve"]
+
+Array = NDArray[np.float64]
+
+# Resolution of the scan that locates sign changes of the slope before refinement.
+_SCAN_POINTS = 20001
+
+
+class Muscle(param.Parameterized):
+    """Material and physical constants of one Hill-type muscle (SI units).
+
+    Defaults are the paper's muscle: L_opt = 0.3 m, F0 = 525 N, eps0 = 5 1/s,
+    sigma0 = 200 kPa, kappa = 1 MPa (kappa/sigma0 = 5), nu = 0.499, and rho0 =
+    1060 kg/m^3 (DESIGN.md: the paper gives no density).
+    """
+
+    curves = param.Selector(default="sfu", objects=list(FAMILIES), doc="Curve family.")
+    activation = param.Number(1.0, bounds=(0.0, 1.0), doc="Activation a, dimensionless.")
+    chi_bm = param.Number(0.0, bounds=(0.0, 1.0), doc="Base-material fraction chi_BM.")
+    kappa_ratio = param.Number(
+        5.0, bounds=(0.0, 1e4), inclusive_bounds=(False, True), doc="kappa / sigma0."
+    )
+    nu = param.Number(
+        0.499, bounds=(-1.0, 0.5), inclusive_bounds=(False, False), doc="Poisson's ratio."
+    )
+    lame = param.Selector(default="paper", objects=list(LAME_CONVENTIONS), doc="Lamé form.")
+    f0 = param.Number(
+        525.0, bounds=(0.0, 1e5), inclusive_bounds=(False, True), doc="Max isometric force F0, N."
+    )
+    length = param.Number(
+        0.3, bounds=(0.0, 10.0), inclusive_bounds=(False, True), doc="Optimal length L_opt, m."
+    )
+    eps0 = param.Number(
+        5.0, bounds=(0.0, 1e3), inclusive_bounds=(False, True), doc="Max strain rate eps0, 1/s."
+    )
+    sigma0 = param.Number(
+        2e5, bounds=(0.0, 1e8), inclusive_bounds=(False, True), doc="Max isometric stress, Pa."
+    )
+    density = param.Number(
+        1060.0, bounds=(0.0, 1e5), inclusive_bounds=(False, True), doc="Density rho0, kg/m^3."
+    )
+
+    # ---- derived quantities --------------------------------------------------------
+    @property
+    def family(self) -> CurveFamily:
+        return get_family(self.curves)
+
+    @property
+    def base(self) -> NeoHookean:
+        return NeoHookean(self.kappa_ratio, self.nu, self.lame)
+
+    @property
+    def csa(self) -> float:
+        """Cross-sectional area F0 / sigma0, m^2."""
+        return self.f0 / self.sigma0
+
+    @property
+    def mass(self) -> float:
+        """Muscle mass m = rho0 CSA L_opt, kg."""
+        return self.density * self.csa * self.length
+
+    @property
+    def re_msk(self) -> float:
+        """Musculoskeletal Reynolds number rho0 L_opt^2 eps0^2 / sigma0 (eq. nondim_final)."""
+        return re_msk(self.density, self.length, self.eps0, self.sigma0)
+
+    # ---- the force -------------------------------------------------------------------
+    def force_and_derivatives(
+        self, stretch: ArrayLike, rate: ArrayLike
+    ) -> tuple[Array, Array, Array]:
+        """(F, dF/dl, dF/de) in newtons at stretch l and normalised strain rate e."""
+        fam, chi, a = self.family, self.chi_bm, self.activation
+        fa, dfa = fam.active.value_and_derivative(stretch)
+        fp, dfp = fam.passive.value_and_derivative(stretch)
+        fv, dfv = fam.velocity.value_and_derivative(rate)
+        fnh, dfnh = self.base.value_and_derivative(stretch)
+        hill = (1.0 - chi) * self.f0
+        force = hill * (a * fa * fv + fp) + chi * self.f0 * fnh
+        d_stretch = hill * (a * dfa * fv + dfp) + chi * self.f0 * dfnh
+        d_rate = hill * a * fa * dfv
+        return force, d_stretch, d_rate
+
+    def force(self, stretch: ArrayLike, rate: ArrayLike = 0.0) -> Array:
+        """F(l, e) in newtons (eq. force_hill_plus_bm, times activation)."""
+        return self.force_and_derivatives(stretch, rate)[0]
+
+    def static_curve(self, stretch: ArrayLike | None = None) -> StaticCurve:
+        """The force-length curve at e = 0, by component, in units of F0."""
+        lo, hi = self.family.domain
+        lam = np.linspace(lo, hi, 701) if stretch is None else np.asarray(stretch, float)
+        fam, chi, a = self.family, self.chi_bm, self.activation
+        fv0 = float(fam.velocity(0.0))
+        return StaticCurve(
+            stretch=lam,
+            active=(1.0 - chi) * a * fv0 * fam.active(lam),
+            passive=(1.0 - chi) * fam.passive(lam),
+            base=chi * self.base(lam),
+        )
+
+    def stiffness(self, stretch: ArrayLike) -> Array:
+        """dF/dl at e = 0 in newtons: the stiffness that decides stability."""
+        return self.force_and_derivatives(stretch, 0.0)[1]
+
+    def damping(self, stretch: ArrayLike) -> Array:
+        """dF/de at e = 0 in newtons; divide by eps0 for N s."""
+        return self.force_and_derivatives(stretch, 0.0)[2]
+
+    # ---- dips and the critical base-material fraction -----------------------------------
+    def dips(self) -> list[tuple[float, float]]:
+        """Intervals of the family's domain where the static curve falls (dF/dl < 0)."""
+        return _negative_intervals(lambda x: self.stiffness(x), *self.family.domain)
+
+    def dip(self) -> tuple[float, float] | None:
+        """The widest dip interval, or None if the curve never falls."""
+        d = self.dips()
+        return max(d, key=lambda iv: iv[1] - iv[0]) if d else None
+
+    def critical_chi(self) -> CriticalChi:
+        """Smallest chi_BM that removes every negative slope on l >= 1.
+
+        For a Hill slope H'(l) < 0 and base slope N'(l) > 0, the mixed slope
+        (1 - chi) H' + chi N' is >= 0 iff chi >= -H' / (N' - H'). The critical value is
+        the largest such bound over l >= 1; ``stretch`` is where it binds. The other
+        settings (curves, activation, kappa_ratio, nu, lame) are this muscle's.
+        """
+        hill = self.param.values()
+        hill.pop("name", None)
+        hill["chi_bm"] = 0.0
+        pure = Muscle(**hill)
+        base = pure.base
+        _lo, hi = self.family.domain
+        below = [(a, min(b, 1.0)) for a, b in pure.dips() if a < 1.0]
+
+        def bound(x: ArrayLike) -> Array:
+            h = pure.stiffness(x) / pure.f0
+            n = base.derivative(x)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                return np.where(h < 0.0, -h / (n - h), 0.0)
+
+        top = max(hi, 1.0)
+        grid = np.linspace(1.0, top, _SCAN_POINTS)
+        b = bound(grid)
+        k = int(np.argmax(b))
+        if b[k] <= 0.0:
+            return CriticalChi(0.0, None, below)
+        left, right = grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)]
+        res = minimize_scalar(
+            lambda x: -float(bound(x)),
+            bounds=(left, right),
+            method="bounded",
+            options={"xatol": 1e-12},
+        )
+        x_star, chi = (float(res.x), -float(res.fun)) if -res.fun > b[k] else (grid[k], b[k])
+        return CriticalChi(float(chi), float(x_star), below)
+
+
+@dataclass(frozen=True)
+class StaticCurve:
+    """Components of F(l, 0) / F0, each already weighted by chi_BM and activation."""
+
+    stretch: Array
+    active: Array
+    passive: Array
+    base: Array
+    total: Array = field(init=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "total", self.active + self.passive + self.base)
+
+
+@dataclass(frozen=True)
+class CriticalChi:
+    """Result of :meth:`Muscle.critical_chi`.
+
+    chi : the smallest chi_BM that leaves no negative slope on l >= 1 (0 if none).
+    stretch : the stretch where that bound is attained (None if there is no dip).
+    unremovable : parts of the chi_BM = 0 dip below l = 1; F_NH is zero there, so no
+        chi_BM removes them.
+    """
+
+    chi: float
+    stretch: float | None
+    unremovable: list[tuple[float, float]]
+
+    @cached_property
+    def removes_every_dip(self) -> bool:
+        return not self.unremovable
+
+
+def _negative_intervals(slope, lo: float, hi: float) -> list[tuple[float, float]]:
+    """Maximal sub-intervals of [lo, hi] where ``slope`` < 0, edges refined by brentq."""
+    x = np.linspace(lo, hi, _SCAN_POINTS)
+    neg = slope(x) < 0.0
+    if not neg.any():
+        return []
+    edges = np.flatnonzero(np.diff(neg.astype(np.int8)))
+    # sign changes, each refined to a root (or to a jump of the slope)
+    roots = [brentq(lambda s: float(slope(s)), x[i], x[i + 1], xtol=1e-13) for i in edges]
+    points = [lo, *roots, hi]
+    state = [bool(neg[0])] + [not bool(neg[i]) for i in edges]
+    return [
+        (float(points[j]), float(points[j + 1]))
+        for j, s in enumerate(state)
+        if s and points[j + 1] - points[j] > 1e-9
+    ]

@@ -1,0 +1,128 @@
+"""The overdamped chain: the Re_MSK -> 0 limit of eq. nondim_final.
+
+Without inertia every segment carries the same tension T(t), and the fixed total length
+makes the strain rates sum to zero:
+
+    F(l_i, e_i) = T(t),   sum_i e_i = 0,   d l_i / dt = eps0 e_i,   i = 1 .. N.
+
+Given the stretches, each e_i is the inverse force-velocity curve at
+(T/F0 - (1-chi) F_P - chi F_NH) / ((1-chi) a F_A), and T solves sum_i e_i(T) = 0, which
+is monotone in T; a safeguarded Newton iteration finds it. The resulting ODE in l is
+not stiff (its rates are the slow roots -K/c of the damped spectrum), so RK45 suffices.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.integrate import solve_ivp
+
+from .chain import Chain, SimulationResult
+
+__all__ = ["OverdampedChain", "simulate_overdamped"]
+
+Array = NDArray[np.float64]
+
+
+class OverdampedChain:
+    """Force balance of a massless chain; ``rates(l)`` returns e_i and the tension."""
+
+    def __init__(self, chain: Chain) -> None:
+        mu = chain.muscle
+        fam = mu.family
+        self.chain = chain
+        self.eps0 = mu.eps0
+        self._fa, self._fp, self._fv = fam.active, fam.passive, fam.velocity
+        self._base, self._chi, self._act = mu.base, mu.chi_bm, mu.activation
+        self.tension = float(fam.velocity(0.0))  # warm start, in units of F0
+        self.n_rhs = 0
+
+    def _split(self, lam: Array) -> tuple[Array, Array]:
+        """(velocity-independent part H_i, velocity gain A_i) of F / F0 = H + A F_V(e)."""
+        chi = self._chi
+        h = (1.0 - chi) * self._fp(lam) + chi * self._base(lam)
+        a = (1.0 - chi) * self._act * self._fa(lam)
+        return h, a
+
+    def rates(self, lam: Array, *, strict: bool = True) -> tuple[Array, float]:
+        """Strain rates e_i (normalised by eps0) and tension T / F0 at stretches l.
+
+        ``strict`` refuses segments that have no active force (a F_A <= 0), where the
+        balance does not fix a strain rate; otherwise such a segment moves at the
+        curve's extreme rate (only trial stages of the integrator go there).
+        """
+        h, a = self._split(lam)
+        if np.any(a <= 0.0):
+            if strict:
+                i = int(np.argmin(a))
+                raise ValueError(
+                    "the overdamped model needs a*F_A(l) > 0 on every segment (activation "
+                    f"> 0, stretch inside the active range); segment {i + 1} has "
+                    f"l = {lam[i]:.4f}"
+                )
+            a = np.maximum(a, 1e-12)
+        fv = self._fv
+        # below lo every e_i sits at e_min (sum < 0), above hi at e_max (sum > 0)
+        lo = float(np.min(h + a * fv(fv.e_min)))
+        hi = float(np.max(h + a * fv(fv.e_max)))
+        t = min(max(self.tension, lo), hi)
+        tol = 1e-13 * lam.size
+        for _ in range(100):
+            e = fv.inverse((t - h) / a)
+            g = float(e.sum())
+            if abs(g) <= tol:
+                break
+            if g > 0:
+                hi = t
+            else:
+                lo = t
+            _, dfv = fv.value_and_derivative(e)
+            slope = float(np.sum(1.0 / np.maximum(a * dfv, 1e-12)))
+            step = t - g / slope
+            t = step if lo < step < hi else 0.5 * (lo + hi)
+            if hi - lo <= 1e-15 * max(1.0, abs(t)):
+                e = fv.inverse((t - h) / a)
+                break
+        e -= e.mean()  # the last round-off, so that sum(l) stays exact
+        self.tension = t
+        return e, t
+
+    def rhs(self, t: float, lam: Array) -> Array:
+        self.n_rhs += 1
+        return self.eps0 * self.rates(lam, strict=False)[0]
+
+
+def simulate_overdamped(
+    chain: Chain, *, rtol: float = 1e-6, atol: float = 1e-9
+) -> SimulationResult:
+    """Integrate the overdamped chain with RK45 from the same start as the inertial one."""
+    model = OverdampedChain(chain)
+    t_eval = np.linspace(0.0, chain.t_end, chain.frames)
+    lam0 = chain.initial_stretch()
+    start = time.perf_counter()
+    times: set[float] = set()
+
+    def rhs(t: float, lam: Array) -> Array:
+        times.add(t)
+        return model.rhs(t, lam)
+
+    try:
+        model.rates(lam0)  # refuse a start the balance cannot hold
+        sol = solve_ivp(
+            rhs, (0.0, chain.t_end), lam0, method="RK45", t_eval=t_eval, rtol=rtol, atol=atol
+        )
+        ok, msg = bool(sol.success), str(sol.message)
+        t, lam = sol.t, sol.y.T
+    except ValueError as exc:
+        ok, msg, t, lam = False, str(exc), t_eval[:1], lam0[None, :]
+    wall = time.perf_counter() - start
+    rate = np.full_like(lam, np.nan)
+    if ok:
+        for j in range(t.size):
+            rate[j] = model.rates(lam[j])[0]
+    force = chain.muscle.force(lam, np.nan_to_num(rate))
+    return SimulationResult(
+        t, lam, rate, force, ok, msg, "rk45-overdamped", len(times), model.n_rhs, 0, wall, chain
+    )

@@ -1,0 +1,184 @@
+"""Linear stability of the uniform state l_i = lambda_M (paper, Appendix A).
+
+Linearising the chain about u = v = 0 with K = dF/dl and c = (dF/de) / eps0 at
+(lambda_M, 0), each mode k = 1 .. N-1 of D0 (eigenvalue -mu_k, mu_k = 4 sin^2(k pi / 2N))
+obeys
+
+    m_i omega^2 + mu_k (c / l_s) omega + mu_k (K / l_s) = 0.           (damped)
+
+The paper drops the force-velocity term (c = 0), which leaves
+
+    omega_k = +- 2 sin(k pi / 2N) sqrt(-(N - 1) K / (l_s m)),           (undamped)
+
+the appendix's formula with the square root its print lacks (DESIGN.md, errata). Both
+spectra are closed form and O(N). On the dip (K < 0) each has a positive real root;
+the damped one, close to -K/c, is the growth rate a simulation shows. The undamped one
+is right in sign but wrong in time scale by orders of magnitude.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .chain import Chain, SimulationResult
+
+__all__ = [
+    "LinearCoefficients",
+    "StabilityReport",
+    "damped_spectrum",
+    "linear_coefficients",
+    "measured_growth_rate",
+    "mode_numbers",
+    "report",
+    "undamped_spectrum",
+    "verdict",
+    "Verdict",
+    "SPLIT_FACTOR",
+]
+
+Complex = NDArray[np.complex128]
+
+
+@dataclass(frozen=True)
+class LinearCoefficients:
+    """Coefficients of the linearised chain at (lambda_M, 0), SI units.
+
+    stiffness K = dF/dl (N); damping c = (dF/de) / eps0 (N s); node_mass m_i (kg);
+    segment_length l_s (m); segments N.
+    """
+
+    stiffness: float
+    damping: float
+    node_mass: float
+    segment_length: float
+    segments: int
+
+
+def linear_coefficients(chain: Chain) -> LinearCoefficients:
+    mu = chain.muscle
+    _, k, d = mu.force_and_derivatives(np.array([chain.lambda_m]), np.array([0.0]))
+    return LinearCoefficients(
+        float(k[0]), float(d[0]) / mu.eps0, chain.node_mass, chain.segment_length, chain.segments
+    )
+
+
+def mode_numbers(segments: int) -> NDArray[np.float64]:
+    """mu_k = 4 sin^2(k pi / 2N), k = 1 .. N-1: minus the eigenvalues of D0."""
+    k = np.arange(1, segments, dtype=float)
+    return 4.0 * np.sin(k * np.pi / (2.0 * segments)) ** 2
+
+
+def undamped_spectrum(chain: Chain, *, as_printed: bool = False) -> Complex:
+    """The paper's spectrum (c = 0): 2(N-1) eigenvalues, 1/s.
+
+    ``as_printed=True`` returns the formula exactly as the appendix prints it,
+    omega_k = +- 2 (N-1)/(l_s m) K sin(k pi / 2N) (times i if K > 0), whose units are
+    not 1/s: kept only to show the erratum.
+    """
+    lc = linear_coefficients(chain)
+    s = np.sin(np.arange(1, lc.segments, dtype=float) * np.pi / (2.0 * lc.segments))
+    if as_printed:
+        mag = 2.0 * abs(lc.stiffness) / (lc.segment_length * lc.node_mass) * s
+    else:
+        mag = 2.0 * s * np.sqrt(abs(lc.stiffness) / (lc.segment_length * lc.node_mass))
+    root = mag * (1j if lc.stiffness > 0 else 1.0)
+    return np.concatenate([root, -root]).astype(np.complex128)
+
+
+def damped_spectrum(chain: Chain) -> Complex:
+    """Roots of m_i w^2 + mu_k (c/l_s) w + mu_k (K/l_s) = 0 for every mode: 2(N-1), 1/s.
+
+    Uses the cancellation-free form of the quadratic formula: with b = mu_k c / l_s
+    and q = -(b + sign(b) sqrt(b^2 - 4 m_i mu_k K / l_s)) / 2, the roots are q / m_i and
+    (mu_k K / l_s) / q. At large N the two differ by more than 15 orders of magnitude.
+    """
+    lc = linear_coefficients(chain)
+    mu = mode_numbers(lc.segments)
+    a = lc.node_mass
+    b = mu * lc.damping / lc.segment_length
+    c = mu * lc.stiffness / lc.segment_length
+    disc = np.sqrt((b * b - 4.0 * a * c).astype(np.complex128))
+    sign = np.where(b >= 0.0, 1.0, -1.0)
+    q = -0.5 * (b + sign * disc)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r2 = np.where(q != 0, c / q, 0.0)
+    return np.concatenate([q / a, r2]).astype(np.complex128)
+
+
+def measured_growth_rate(result: SimulationResult, *, window: float = 2.0) -> float:
+    """Growth rate (1/s) fitted to the early exponential change of the spread.
+
+    The spread s(t) is the standard deviation of the stretches. The fit is a least-squares
+    line through log s(t) over the frames after t = 0 while s stays within a factor
+    e^window of s(0), i.e. while the perturbation is still small and linear theory holds.
+    NaN if fewer than four frames qualify or the spread is zero.
+    """
+    s = result.spread
+    t = result.t
+    if s[0] <= 0.0 or not np.all(np.isfinite(s)):
+        return float("nan")
+    logs = np.log(np.maximum(s, 1e-300) / s[0])
+    outside = np.flatnonzero(np.abs(logs) > window)
+    stop = int(outside[0]) if outside.size else t.size
+    if stop - 1 < 4:
+        return float("nan")
+    tt, ll = t[1:stop], logs[1:stop]
+    return float(np.polyfit(tt, ll, 1)[0])
+
+
+@dataclass(frozen=True)
+class StabilityReport:
+    """Predicted against measured stability of one chain.
+
+    growth_rate_predicted: largest real part of the damped spectrum, 1/s.
+    growth_rate_undamped: largest real part of the paper's undamped spectrum, 1/s.
+    stable: the linear verdict, growth_rate_predicted < 0.
+    slope: dF/dl at (lambda_M, 0) in units of F0; its sign alone decides ``stable``.
+    """
+
+    growth_rate_predicted: float
+    growth_rate_undamped: float
+    stable: bool
+    slope: float
+
+
+def report(chain: Chain) -> StabilityReport:
+    damped = damped_spectrum(chain)
+    undamped = undamped_spectrum(chain)
+    grow = float(damped.real.max())
+    return StabilityReport(
+        grow,
+        float(undamped.real.max()),
+        grow < 0.0,
+        linear_coefficients(chain).stiffness / chain.muscle.f0,
+    )
+
+
+#: a run has split once the spread of stretches has grown this many times
+SPLIT_FACTOR = 10.0
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """What a simulation shows.
+
+    stable: the spread of stretches at t_end is below its starting value.
+    split: the spread grew at least SPLIT_FACTOR times at some point of the run.
+    time_to_split: the first output time at which it did, s (None if it never did).
+    """
+
+    stable: bool
+    split: bool
+    time_to_split: float | None
+
+
+def verdict(result: SimulationResult) -> Verdict:
+    s = result.spread
+    if s.size == 0 or not np.all(np.isfinite(s)):
+        return Verdict(False, False, None)
+    over = np.flatnonzero(s >= SPLIT_FACTOR * s[0])
+    t_split = float(result.t[over[0]]) if over.size else None
+    return Verdict(bool(s[-1] < s[0]), t_split is not None, t_split)
