@@ -30,7 +30,9 @@ __all__ = ["DEFAULT_RTOL", "MAX_SEGMENTS", "Chain", "ChainODE", "SimulationResul
 
 Array = NDArray[np.float64]
 
+#: largest chain that :func:`simulate` integrates; the closed-form spectra go to 10^6
 MAX_SEGMENTS = 100_000
+MAX_SEGMENTS_SPECTRUM = 1_000_000
 DEFAULT_RTOL = 1e-4
 
 
@@ -39,7 +41,11 @@ class Chain(param.Parameterized):
 
     muscle = param.ClassSelector(class_=Muscle, doc="Material and physical constants.")
     lambda_m = param.Number(1.15, bounds=(0.4, 1.8), doc="Whole-muscle stretch lambda_M.")
-    segments = param.Integer(17, bounds=(3, MAX_SEGMENTS), doc="Number of segments N.")
+    segments = param.Integer(
+        17,
+        bounds=(3, MAX_SEGMENTS_SPECTRUM),
+        doc=f"Number of segments N (simulations take at most {MAX_SEGMENTS}).",
+    )
     perturbation = param.Number(
         0.01,
         bounds=(0.0, 0.1),
@@ -244,8 +250,13 @@ def simulate(
         through an integral over the step.
 
     A solver failure does not raise: the result says ``success=False`` and why, with
-    the frames it reached.
+    the frames it reached. A chain longer than MAX_SEGMENTS raises ValueError.
     """
+    if chain.segments > MAX_SEGMENTS:
+        raise ValueError(
+            f"segments must be a whole number in [3, {MAX_SEGMENTS}] for a simulation; "
+            f"got {chain.segments}"
+        )
     if chain.model == "overdamped":
         from .overdamped import simulate_overdamped
 
