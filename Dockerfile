@@ -1,0 +1,63 @@
+# syntax=docker/dockerfile:1
+# muscle-core dashboard for a lab: `panel serve app` behind environment variables.
+#   docker build -t muscle-core .
+#   docker run --rm -p 5006:5006 muscle-core
+# Every setting is an ENV below; deploy/entrypoint.py checks them and builds the
+# command (print it with: docker run --rm muscle-core --print-command).
+
+ARG PYTHON_IMAGE=python:3.11-slim-bookworm
+
+# ---- build: a virtual environment with the package and the app extra, from the pins
+FROM ${PYTHON_IMAGE} AS build
+ENV PIP_NO_CACHE_DIR=1 \
+    PIP_DISABLE_PIP_VERSION_CHECK=1 \
+    PIP_ROOT_USER_ACTION=ignore
+RUN python -m venv /opt/venv
+WORKDIR /src
+# README.md* : the package metadata reads README.md when it exists.
+COPY pyproject.toml requirements.lock README.md* ./
+COPY src/ src/
+RUN /opt/venv/bin/pip install --prefer-binary -c requirements.lock ".[app]" \
+ && /opt/venv/bin/pip check
+
+# ---- runtime: no compilers, no sources, a non-root user
+FROM ${PYTHON_IMAGE}
+RUN groupadd --system --gid 10001 muscle \
+ && useradd --system --uid 10001 --gid muscle --create-home --home-dir /home/muscle \
+      --shell /usr/sbin/nologin muscle
+COPY --from=build /opt/venv /opt/venv
+WORKDIR /srv/muscle-core
+COPY app/ app/
+COPY deploy/ deploy/
+
+ENV PATH=/opt/venv/bin:$PATH \
+    PYTHONUNBUFFERED=1 \
+    PYTHONDONTWRITEBYTECODE=1 \
+    MPLBACKEND=Agg \
+    MPLCONFIGDIR=/tmp/matplotlib \
+    PANEL_PORT=5006 \
+    PANEL_ADDRESS=0.0.0.0 \
+    PANEL_ALLOW_WEBSOCKET_ORIGIN=localhost:5006 \
+    PANEL_NUM_PROCS=1 \
+    PANEL_NUM_THREADS=4 \
+    PANEL_UNUSED_SESSION_LIFETIME=30000 \
+    PANEL_CHECK_UNUSED_SESSIONS=10000 \
+    PANEL_KEEP_ALIVE=37000 \
+    PANEL_PREFIX= \
+    PANEL_USE_XHEADERS=false \
+    PANEL_LOG_LEVEL=info \
+    PANEL_OAUTH_EXPIRY=1
+# Seconds a new session token may be used to open its session (a duration, not a
+# secret: hadolint's DL3064 matches the word TOKEN in the name).
+# hadolint ignore=DL3064
+ENV PANEL_SESSION_TOKEN_EXPIRATION=300
+# Authentication is off unless the container is started with PANEL_BASIC_AUTH and
+# PANEL_COOKIE_SECRET (docker run -e / --env-file); they are never baked in here.
+
+USER 10001:10001
+EXPOSE 5006
+HEALTHCHECK --interval=30s --timeout=5s --start-period=60s --retries=3 \
+  CMD ["python", "/srv/muscle-core/deploy/healthcheck.py"]
+STOPSIGNAL SIGTERM
+ENTRYPOINT ["python", "/srv/muscle-core/deploy/entrypoint.py"]
+CMD []

@@ -1,0 +1,343 @@
+"""Entry point of the lab image: build the ``panel serve app`` command from the environment.
+
+Every setting of the lab deployment is an environment variable (defaults in the
+Dockerfile's ``ENV``, the same ones as in ``DEFAULTS`` below). This script checks
+them, turns them into ``panel serve`` flags and replaces itself with the server
+process (``os.execve``), so the server is PID 1 in the container and receives
+``docker stop``'s SIGTERM directly.
+
+Environment variables
+---------------------
+PANEL_PORT                     port to listen on (default 5006)
+PANEL_ADDRESS                  address to bind (default 0.0.0.0)
+PANEL_ALLOW_WEBSOCKET_ORIGIN   comma-separated host[:port] list that may open the
+                               websocket (default localhost:5006); ``*`` is refused
+PANEL_NUM_PROCS                worker processes (default 1; 0 = one per core)
+PANEL_NUM_THREADS              threads per process that run callbacks (default 4;
+                               0 = Python's default pool size; empty = no pool)
+PANEL_SESSION_TOKEN_EXPIRATION seconds a new session token may be used (default 300)
+PANEL_UNUSED_SESSION_LIFETIME  ms a session without connections is kept (default 30000)
+PANEL_CHECK_UNUSED_SESSIONS    ms between sweeps for unused sessions (default 10000)
+PANEL_KEEP_ALIVE               ms between websocket pings (default 37000)
+PANEL_PREFIX                   URL prefix when served under a sub-path (default none)
+PANEL_USE_XHEADERS             trust X-Forwarded-* headers from a proxy (default false)
+PANEL_LOG_LEVEL                trace, debug, info, warning, error or critical (default info)
+PANEL_BASIC_AUTH               empty: no login. An absolute path: a JSON file mapping
+                               user names to passwords. Anything else: one password,
+                               valid with any user name
+PANEL_COOKIE_SECRET            required with PANEL_BASIC_AUTH, at least 32 characters;
+                               signs the login cookie
+PANEL_OAUTH_EXPIRY             days a login cookie stays valid (default 1; read by Panel)
+
+Arguments after the script name are appended to ``panel serve`` (e.g. ``--admin``),
+except development flags, which are refused. ``--print-command`` as the first
+argument prints the command as JSON instead of running it (secrets left out).
+
+Why the password goes through a file: Panel 1.9 lower-cases the value of the
+``PANEL_BASIC_AUTH`` environment variable when it reads it, so a mixed-case password
+would never match, and ``--basic-auth PASSWORD`` would show the password in the
+process list of the host. The script writes it to a private file (mode 0600) and
+passes that file's path, which Panel reads at each login.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import sys
+import tempfile
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+APP_DIR = Path(__file__).resolve().parent.parent / "app"
+
+DEFAULTS: dict[str, str] = {
+    "PANEL_PORT": "5006",
+    "PANEL_ADDRESS": "0.0.0.0",
+    "PANEL_ALLOW_WEBSOCKET_ORIGIN": "localhost:5006",
+    "PANEL_NUM_PROCS": "1",
+    "PANEL_NUM_THREADS": "4",
+    "PANEL_SESSION_TOKEN_EXPIRATION": "300",
+    "PANEL_UNUSED_SESSION_LIFETIME": "30000",
+    "PANEL_CHECK_UNUSED_SESSIONS": "10000",
+    "PANEL_KEEP_ALIVE": "37000",
+    "PANEL_PREFIX": "",
+    "PANEL_USE_XHEADERS": "false",
+    "PANEL_LOG_LEVEL": "info",
+    "PANEL_BASIC_AUTH": "",
+    "PANEL_OAUTH_EXPIRY": "1",
+}
+
+# Variables this script turns into flags; they are removed from the server's
+# environment because Panel or Bokeh would otherwise read them a second time
+# (Panel refuses PANEL_NUM_THREADS or PANEL_BASIC_AUTH given both ways, and Bokeh's
+# BOKEH_ALLOW_WS_ORIGIN silently replaces the allowed origins).
+CONSUMED = (
+    "PANEL_BASIC_AUTH",
+    "PANEL_NUM_THREADS",
+)
+
+DEV_FLAGS = ("--dev", "--autoreload", "--show")
+LOG_LEVELS = ("trace", "debug", "info", "warning", "error", "critical")
+MIN_COOKIE_SECRET = 32
+_HOST = re.compile(
+    r"^(?:[A-Za-z0-9](?:[A-Za-z0-9.-]*[A-Za-z0-9])?|\[[0-9A-Fa-f:.]+\])(?::[0-9]{1,5})?$"
+)
+_TRUE = ("1", "true", "yes", "on")
+_FALSE = ("0", "false", "no", "off", "")
+
+
+class ConfigError(ValueError):
+    """A setting that cannot be used; the message names the variable and what it accepts."""
+
+
+@dataclass(frozen=True)
+class Settings:
+    port: int
+    address: str
+    origins: tuple[str, ...]
+    num_procs: int
+    num_threads: int | None
+    session_token_expiration: int
+    unused_session_lifetime: int
+    check_unused_sessions: int
+    keep_alive: int
+    prefix: str
+    use_xheaders: bool
+    log_level: str
+    basic_auth: str
+    basic_auth_is_file: bool
+
+
+def _get(env: Mapping[str, str], name: str) -> str:
+    return env.get(name, DEFAULTS[name]).strip()
+
+
+def _int(env: Mapping[str, str], name: str, lo: int, hi: int | None = None) -> int:
+    raw = _get(env, name)
+    try:
+        value = int(raw)
+    except ValueError:
+        value = None
+    if value is None or value < lo or (hi is not None and value > hi):
+        allowed = f"an integer >= {lo}" if hi is None else f"an integer in [{lo}, {hi}]"
+        raise ConfigError(f"{name}={raw!r}: must be {allowed}")
+    return value
+
+
+def _bool(env: Mapping[str, str], name: str) -> bool:
+    raw = _get(env, name).lower()
+    if raw in _TRUE:
+        return True
+    if raw in _FALSE:
+        return False
+    raise ConfigError(f"{name}={raw!r}: must be one of true/false, 1/0, yes/no, on/off")
+
+
+def _origins(env: Mapping[str, str]) -> tuple[str, ...]:
+    name = "PANEL_ALLOW_WEBSOCKET_ORIGIN"
+    raw = _get(env, name)
+    hosts = tuple(h.strip() for h in re.split(r"[,\s]+", raw) if h.strip())
+    if not hosts:
+        raise ConfigError(
+            f"{name} is empty: name the host[:port] users type in their browser, "
+            "e.g. lab.example.org or localhost:5006"
+        )
+    for host in hosts:
+        if "*" in host:
+            raise ConfigError(
+                f"{name}={raw!r}: wildcards are refused; list every host[:port] explicitly"
+            )
+        if "://" in host or "/" in host:
+            raise ConfigError(
+                f"{name}={raw!r}: give host[:port] (e.g. lab.example.org:443), not a URL"
+            )
+        if not _HOST.match(host):
+            raise ConfigError(f"{name}={raw!r}: {host!r} is not a host[:port]")
+        if ":" in host.rsplit("]", 1)[-1]:
+            port = int(host.rsplit(":", 1)[1])
+            if not 1 <= port <= 65535:
+                raise ConfigError(f"{name}={raw!r}: port {port} is not in [1, 65535]")
+    return hosts
+
+
+def _prefix(env: Mapping[str, str]) -> str:
+    raw = _get(env, "PANEL_PREFIX")
+    prefix = raw.strip("/")
+    if prefix and not re.fullmatch(r"[A-Za-z0-9._~-]+(?:/[A-Za-z0-9._~-]+)*", prefix):
+        raise ConfigError(
+            f"PANEL_PREFIX={raw!r}: must be a URL path such as /muscle "
+            "(letters, digits, '.', '_', '~', '-', separated by '/')"
+        )
+    return f"/{prefix}" if prefix else ""
+
+
+def _basic_auth(env: Mapping[str, str]) -> tuple[str, bool]:
+    value = env.get("PANEL_BASIC_AUTH", "")
+    if not value.strip():
+        return "", False
+    secret = env.get("PANEL_COOKIE_SECRET", "") or env.get("BOKEH_COOKIE_SECRET", "")
+    if len(secret) < MIN_COOKIE_SECRET:
+        raise ConfigError(
+            "PANEL_BASIC_AUTH is set, so PANEL_COOKIE_SECRET must be set too, to a random "
+            f"string of at least {MIN_COOKIE_SECRET} characters (it signs the login cookie), "
+            "e.g. the output of: python -c 'import secrets; print(secrets.token_urlsafe(32))'"
+        )
+    path = Path(value)
+    if path.is_absolute():
+        if not path.is_file():
+            raise ConfigError(f"PANEL_BASIC_AUTH={value!r}: no such file")
+        try:
+            users = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+            raise ConfigError(f"PANEL_BASIC_AUTH={value!r}: cannot read it as JSON: {err}") from err
+        ok = (
+            isinstance(users, dict)
+            and users
+            and all(isinstance(k, str) and isinstance(v, str) and k and v for k, v in users.items())
+        )
+        if not ok:
+            raise ConfigError(
+                f"PANEL_BASIC_AUTH={value!r}: the file must hold a JSON object mapping "
+                'user names to passwords, e.g. {"alice": "...", "bob": "..."}'
+            )
+        return str(path), True
+    return value, False
+
+
+def parse_settings(env: Mapping[str, str]) -> Settings:
+    """Read and check every setting; raise ConfigError on the first bad one."""
+    if env.get("BOKEH_ALLOW_WS_ORIGIN"):
+        raise ConfigError(
+            "BOKEH_ALLOW_WS_ORIGIN is set; it would override the checked origin list. "
+            "Unset it and use PANEL_ALLOW_WEBSOCKET_ORIGIN"
+        )
+    threads_raw = _get(env, "PANEL_NUM_THREADS")
+    num_threads = None if threads_raw == "" else _int(env, "PANEL_NUM_THREADS", 0, 64)
+    log_level = _get(env, "PANEL_LOG_LEVEL").lower()
+    if log_level not in LOG_LEVELS:
+        raise ConfigError(f"PANEL_LOG_LEVEL={log_level!r}: must be one of {', '.join(LOG_LEVELS)}")
+    expiry = _get(env, "PANEL_OAUTH_EXPIRY")
+    try:
+        days = float(expiry)
+    except ValueError:
+        days = -1.0
+    if not days > 0:
+        raise ConfigError(f"PANEL_OAUTH_EXPIRY={expiry!r}: must be a positive number of days")
+    auth, auth_is_file = _basic_auth(env)
+    return Settings(
+        port=_int(env, "PANEL_PORT", 1, 65535),
+        address=_get(env, "PANEL_ADDRESS") or "0.0.0.0",
+        origins=_origins(env),
+        num_procs=_int(env, "PANEL_NUM_PROCS", 0, 64),
+        num_threads=num_threads,
+        session_token_expiration=_int(env, "PANEL_SESSION_TOKEN_EXPIRATION", 1),
+        unused_session_lifetime=_int(env, "PANEL_UNUSED_SESSION_LIFETIME", 1000),
+        check_unused_sessions=_int(env, "PANEL_CHECK_UNUSED_SESSIONS", 100),
+        keep_alive=_int(env, "PANEL_KEEP_ALIVE", 0),
+        prefix=_prefix(env),
+        use_xheaders=_bool(env, "PANEL_USE_XHEADERS"),
+        log_level=log_level,
+        basic_auth=auth,
+        basic_auth_is_file=auth_is_file,
+    )
+
+
+def check_extra_args(extra: Sequence[str]) -> list[str]:
+    """Arguments appended to ``panel serve``: no development flags, no wildcard origin."""
+    out = list(extra)
+    for i, arg in enumerate(out):
+        flag = arg.split("=", 1)[0]
+        if flag in DEV_FLAGS:
+            raise ConfigError(f"{flag} is a development flag and is not allowed in the lab image")
+        if flag == "--allow-websocket-origin":
+            value = arg.split("=", 1)[1] if "=" in arg else (out[i + 1] if i + 1 < len(out) else "")
+            if "*" in value:
+                raise ConfigError("--allow-websocket-origin with a wildcard is refused")
+    return out
+
+
+def build_command(
+    settings: Settings, extra: Sequence[str] = (), auth_file: str | None = None
+) -> list[str]:
+    """The ``panel serve`` command line; ``auth_file`` is the credentials file, if any."""
+    cmd = [
+        sys.executable, "-m", "panel", "serve", str(APP_DIR),
+        "--address", settings.address,
+        "--port", str(settings.port),
+        "--liveness",
+        "--num-procs", str(settings.num_procs),
+        "--session-token-expiration", str(settings.session_token_expiration),
+        "--unused-session-lifetime", str(settings.unused_session_lifetime),
+        "--check-unused-sessions", str(settings.check_unused_sessions),
+        "--keep-alive", str(settings.keep_alive),
+        "--log-level", settings.log_level,
+    ]  # fmt: skip
+    for host in settings.origins:
+        cmd += ["--allow-websocket-origin", host]
+    if settings.num_threads is not None:
+        cmd += ["--num-threads", str(settings.num_threads)]
+    if settings.prefix:
+        cmd += ["--prefix", settings.prefix]
+    if settings.use_xheaders:
+        cmd.append("--use-xheaders")
+    if settings.basic_auth:
+        if auth_file is None:
+            raise ConfigError("internal: basic authentication needs a credentials file")
+        cmd += ["--basic-auth", auth_file]
+    cmd += check_extra_args(extra)
+    return cmd
+
+
+def child_environment(env: Mapping[str, str]) -> dict[str, str]:
+    """The server's environment: the caller's, minus the variables turned into flags."""
+    child = {k: v for k, v in env.items() if k not in CONSUMED}
+    child.setdefault("PANEL_OAUTH_EXPIRY", DEFAULTS["PANEL_OAUTH_EXPIRY"])
+    return child
+
+
+def write_password_file(password: str) -> str:
+    """Write one password (valid for any user name) where only this user can read it."""
+    directory = tempfile.mkdtemp(prefix="muscle-core-auth-")
+    path = os.path.join(directory, "basic-auth.json")
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+    with os.fdopen(fd, "w", encoding="utf-8") as fh:
+        # A JSON string (not an object): Panel accepts it for every user name.
+        json.dump(password, fh)
+    return path
+
+
+def main(argv: Sequence[str] | None = None, env: Mapping[str, str] | None = None) -> int:
+    args = list(sys.argv[1:] if argv is None else argv)
+    env = dict(os.environ if env is None else env)
+    print_only = bool(args) and args[0] == "--print-command"
+    if print_only:
+        args = args[1:]
+    try:
+        settings = parse_settings(env)
+        if not (APP_DIR / "main.py").is_file():
+            raise ConfigError(f"no dashboard at {APP_DIR / 'main.py'}")
+        if print_only:
+            auth_file = "<credentials file>" if settings.basic_auth else None
+            print(json.dumps({"argv": build_command(settings, args, auth_file)}, indent=1))
+            return 0
+        auth_file = None
+        if settings.basic_auth:
+            auth_file = (
+                settings.basic_auth
+                if settings.basic_auth_is_file
+                else write_password_file(settings.basic_auth)
+            )
+        cmd = build_command(settings, args, auth_file)
+    except ConfigError as err:
+        print(f"muscle-core lab server: {err}", file=sys.stderr)
+        return 2
+    sys.stdout.flush()
+    os.execve(cmd[0], cmd, child_environment(env))
+    return 0  # not reached: execve replaces this process
+
+
+if __name__ == "__main__":
+    sys.exit(main())
