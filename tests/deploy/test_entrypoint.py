@@ -1,0 +1,167 @@
+"""deploy/entrypoint.py: settings from the environment, clear refusals, no secret leaks."""
+
+import json
+import os
+import stat
+import sys
+
+import pytest
+
+SECRET = "s" * 40
+
+
+def _cmd(entrypoint, env, extra=()):
+    settings = entrypoint.parse_settings(env)
+    auth = "/run/creds.json" if settings.basic_auth else None
+    return entrypoint.build_command(settings, extra, auth)
+
+
+def _flag(cmd, name):
+    return [cmd[i + 1] for i, a in enumerate(cmd) if a == name]
+
+
+def test_defaults_build_the_documented_command(entrypoint):
+    cmd = _cmd(entrypoint, {})
+    assert cmd[:4] == [sys.executable, "-m", "panel", "serve"]
+    assert cmd[4].endswith(os.sep + "app")
+    assert _flag(cmd, "--address") == ["0.0.0.0"]
+    assert _flag(cmd, "--port") == ["5006"]
+    assert _flag(cmd, "--allow-websocket-origin") == ["localhost:5006"]
+    assert _flag(cmd, "--num-procs") == ["1"] and _flag(cmd, "--num-threads") == ["4"]
+    assert _flag(cmd, "--session-token-expiration") == ["300"]
+    assert _flag(cmd, "--unused-session-lifetime") == ["30000"]
+    assert "--liveness" in cmd and "--use-xheaders" not in cmd and "--prefix" not in cmd
+
+
+def test_every_setting_reaches_its_flag(entrypoint):
+    env = {
+        "PANEL_PORT": "8080",
+        "PANEL_ALLOW_WEBSOCKET_ORIGIN": "lab.example.org, lab.example.org:443 10.0.0.5:8080",
+        "PANEL_NUM_PROCS": "3",
+        "PANEL_NUM_THREADS": "",
+        "PANEL_SESSION_TOKEN_EXPIRATION": "60",
+        "PANEL_UNUSED_SESSION_LIFETIME": "5000",
+        "PANEL_CHECK_UNUSED_SESSIONS": "1000",
+        "PANEL_KEEP_ALIVE": "0",
+        "PANEL_PREFIX": "muscle/",
+        "PANEL_USE_XHEADERS": "Yes",
+        "PANEL_LOG_LEVEL": "WARNING",
+    }
+    cmd = _cmd(entrypoint, env, ["--admin"])
+    assert _flag(cmd, "--port") == ["8080"]
+    assert _flag(cmd, "--allow-websocket-origin") == [
+        "lab.example.org",
+        "lab.example.org:443",
+        "10.0.0.5:8080",
+    ]
+    assert _flag(cmd, "--num-procs") == ["3"] and "--num-threads" not in cmd
+    assert _flag(cmd, "--session-token-expiration") == ["60"]
+    assert _flag(cmd, "--check-unused-sessions") == ["1000"]
+    assert _flag(cmd, "--keep-alive") == ["0"]
+    assert _flag(cmd, "--prefix") == ["/muscle"]
+    assert "--use-xheaders" in cmd and _flag(cmd, "--log-level") == ["warning"]
+    assert cmd[-1] == "--admin"
+
+
+@pytest.mark.parametrize(
+    ("env", "words"),
+    [
+        ({"PANEL_ALLOW_WEBSOCKET_ORIGIN": "*"}, ["PANEL_ALLOW_WEBSOCKET_ORIGIN", "wildcard"]),
+        ({"PANEL_ALLOW_WEBSOCKET_ORIGIN": "*.example.org"}, ["wildcard"]),
+        ({"PANEL_ALLOW_WEBSOCKET_ORIGIN": "https://lab.example.org"}, ["not a URL"]),
+        ({"PANEL_ALLOW_WEBSOCKET_ORIGIN": " "}, ["empty"]),
+        ({"PANEL_ALLOW_WEBSOCKET_ORIGIN": "lab:99999"}, ["65535"]),
+        ({"PANEL_ALLOW_WEBSOCKET_ORIGIN": "bad host!"}, ["host[:port]"]),
+        ({"BOKEH_ALLOW_WS_ORIGIN": "*"}, ["BOKEH_ALLOW_WS_ORIGIN"]),
+        ({"PANEL_PORT": "0"}, ["PANEL_PORT", "[1, 65535]"]),
+        ({"PANEL_PORT": "http"}, ["PANEL_PORT"]),
+        ({"PANEL_NUM_PROCS": "-1"}, ["PANEL_NUM_PROCS"]),
+        ({"PANEL_NUM_THREADS": "many"}, ["PANEL_NUM_THREADS"]),
+        ({"PANEL_SESSION_TOKEN_EXPIRATION": "0"}, ["PANEL_SESSION_TOKEN_EXPIRATION"]),
+        ({"PANEL_UNUSED_SESSION_LIFETIME": "10"}, ["PANEL_UNUSED_SESSION_LIFETIME", ">= 1000"]),
+        ({"PANEL_USE_XHEADERS": "maybe"}, ["PANEL_USE_XHEADERS", "true/false"]),
+        ({"PANEL_LOG_LEVEL": "loud"}, ["PANEL_LOG_LEVEL"]),
+        ({"PANEL_PREFIX": "/a b"}, ["PANEL_PREFIX"]),
+        ({"PANEL_OAUTH_EXPIRY": "0"}, ["PANEL_OAUTH_EXPIRY"]),
+        ({"PANEL_BASIC_AUTH": "pw"}, ["PANEL_COOKIE_SECRET", "32"]),
+        ({"PANEL_BASIC_AUTH": "pw", "PANEL_COOKIE_SECRET": "short"}, ["PANEL_COOKIE_SECRET"]),
+        ({"PANEL_BASIC_AUTH": "/no/such/users.json", "PANEL_COOKIE_SECRET": SECRET}, ["no such"]),
+    ],
+)
+def test_bad_settings_are_refused_by_name(entrypoint, env, words):
+    with pytest.raises(entrypoint.ConfigError) as err:
+        entrypoint.parse_settings(env)
+    for word in words:
+        assert word in str(err.value)
+
+
+@pytest.mark.parametrize("flag", ["--dev", "--autoreload", "--show", "--dev=app"])
+def test_development_flags_are_refused(entrypoint, flag):
+    with pytest.raises(entrypoint.ConfigError, match="development flag"):
+        _cmd(entrypoint, {}, [flag])
+
+
+@pytest.mark.parametrize(
+    "extra", [["--allow-websocket-origin", "*"], ["--allow-websocket-origin=*:5006"]]
+)
+def test_wildcard_origin_in_extra_arguments_is_refused(entrypoint, extra):
+    with pytest.raises(entrypoint.ConfigError, match="wildcard"):
+        _cmd(entrypoint, {}, extra)
+
+
+def test_main_reports_bad_input_on_stderr_with_status_2(entrypoint, capsys):
+    assert entrypoint.main([], {"PANEL_NUM_PROCS": "two"}) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("muscle-core lab server: PANEL_NUM_PROCS='two'")
+    assert err.count("\n") == 1
+
+
+def test_print_command_leaves_secrets_out(entrypoint, capsys):
+    env = {"PANEL_BASIC_AUTH": "Top-Secret", "PANEL_COOKIE_SECRET": SECRET}
+    assert entrypoint.main(["--print-command"], env) == 0
+    out = capsys.readouterr().out
+    assert "Top-Secret" not in out and SECRET not in out
+    assert "--basic-auth" in json.loads(out)["argv"]
+
+
+def test_password_goes_to_a_private_file_not_the_command_line(entrypoint):
+    path = entrypoint.write_password_file("Mixed Case Pass")
+    try:
+        assert stat.S_IMODE(os.stat(path).st_mode) == 0o600
+        assert stat.S_IMODE(os.stat(os.path.dirname(path)).st_mode) == 0o700
+        with open(path, encoding="utf-8") as fh:
+            assert json.load(fh) == "Mixed Case Pass"
+    finally:
+        os.remove(path)
+        os.rmdir(os.path.dirname(path))
+    settings = entrypoint.parse_settings(
+        {"PANEL_BASIC_AUTH": "Mixed Case Pass", "PANEL_COOKIE_SECRET": SECRET}
+    )
+    cmd = entrypoint.build_command(settings, (), "/tmp/x/basic-auth.json")
+    assert "Mixed Case Pass" not in " ".join(cmd)
+    assert _flag(cmd, "--basic-auth") == ["/tmp/x/basic-auth.json"]
+
+
+def test_users_file_is_checked_and_passed_by_path(entrypoint, tmp_path):
+    good = tmp_path / "users.json"
+    good.write_text(json.dumps({"alice": "A-1", "bob": "B-2"}))
+    s = entrypoint.parse_settings({"PANEL_BASIC_AUTH": str(good), "PANEL_COOKIE_SECRET": SECRET})
+    assert s.basic_auth == str(good) and s.basic_auth_is_file
+    for bad in ("[1, 2]", "{}", '{"alice": 3}', "not json"):
+        f = tmp_path / "bad.json"
+        f.write_text(bad)
+        with pytest.raises(entrypoint.ConfigError, match="PANEL_BASIC_AUTH"):
+            entrypoint.parse_settings({"PANEL_BASIC_AUTH": str(f), "PANEL_COOKIE_SECRET": SECRET})
+
+
+def test_server_environment_drops_what_became_flags(entrypoint):
+    env = {
+        "PANEL_BASIC_AUTH": "pw",
+        "PANEL_NUM_THREADS": "4",
+        "PANEL_COOKIE_SECRET": SECRET,
+        "HOME": "/home/muscle",
+    }
+    child = entrypoint.child_environment(env)
+    assert "PANEL_BASIC_AUTH" not in child and "PANEL_NUM_THREADS" not in child
+    assert child["PANEL_COOKIE_SECRET"] == SECRET  # Panel reads it from the environment
+    assert child["HOME"] == "/home/muscle" and child["PANEL_OAUTH_EXPIRY"] == "1"
