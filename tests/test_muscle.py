@@ -48,6 +48,7 @@ def test_force_is_the_papers_sum():
     )
     np.testing.assert_allclose(m.force(lam, e), expect, rtol=1e-14)
     f, dl, de = m.force_and_derivatives(lam, e)
+    np.testing.assert_allclose(f, expect, rtol=1e-14)
     h = 1e-7
     np.testing.assert_allclose(dl, (m.force(lam + h, e) - m.force(lam - h, e)) / (2 * h), rtol=1e-6)
     np.testing.assert_allclose(de, (m.force(lam, e + h) - m.force(lam, e - h)) / (2 * h), rtol=1e-5)

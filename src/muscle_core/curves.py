@@ -76,31 +76,40 @@ class ForceVelocityCurve(Curve):
     e_min: float = -1.0
     e_max: float = 1.0
 
+    #: interior points where the curve's formula changes; the inverse brackets by them
+    knots: tuple[float, ...] = ()
+
     def inverse(self, y: ArrayLike) -> Array:
         """The strain rate e with F_V(e) = y, clamped to [e_min, e_max].
 
-        Generic safeguarded Newton on the monotone interval; families with a closed-form
-        inverse override this.
+        Generic and safeguarded: the bracket is the knot interval whose end values
+        enclose y, the start is the secant between them, then Newton steps, replaced by
+        a bisection whenever they would leave the bracket (rtsafe). Families with a
+        closed-form inverse override this.
         """
         y = np.asarray(y, dtype=float)
-        lo = np.full_like(y, self.e_min)
-        hi = np.full_like(y, self.e_max)
-        f_lo, f_hi = self(lo), self(hi)
-        y_c = np.clip(y, f_lo, f_hi)
-        x = np.clip(np.zeros_like(y), lo, hi)
-        for _ in range(60):
+        knots = np.array([self.e_min, *self.knots, self.e_max])
+        vals = self(knots)
+        y_c = np.clip(y, vals[0], vals[-1])
+        k = np.clip(np.searchsorted(vals, y_c), 1, knots.size - 1)
+        lo, hi = knots[k - 1], knots[k]
+        v_lo, v_hi = vals[k - 1], vals[k]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            x = np.where(v_hi > v_lo, lo + (y_c - v_lo) / (v_hi - v_lo) * (hi - lo), lo)
+        eps = np.finfo(float).eps
+        tol = 4.0 * eps * np.maximum(1.0, np.abs(y_c))
+        for _ in range(100):
             f, df = self.value_and_derivative(x)
             r = f - y_c
+            done = (np.abs(r) <= tol) | (hi - lo <= 4.0 * eps * np.maximum(1.0, np.abs(x)))
+            if done.all():
+                break
             lo = np.where(r < 0, x, lo)
             hi = np.where(r > 0, x, hi)
             with np.errstate(divide="ignore", invalid="ignore"):
                 step = x - r / df
-            bad = ~np.isfinite(step) | (step <= lo) | (step >= hi)
-            x_new = np.where(bad, 0.5 * (lo + hi), step)
-            if np.all(np.abs(x_new - x) <= 1e-15 * (1.0 + np.abs(x))):
-                x = x_new
-                break
-            x = x_new
+            newton = np.isfinite(step) & (step > lo) & (step < hi)
+            x = np.where(done, x, np.where(newton, step, 0.5 * (lo + hi)))
         return x
 
 
@@ -234,6 +243,7 @@ class SFUForceVelocity(ForceVelocityCurve):
 
     source = _FLEXODEAL
     e_min, e_max = -1.2, 0.75
+    knots = (-0.25, 0.0, 0.05)
     _pp = PiecewisePolynomial(
         breaks=[-1.2, -0.25, 0.0, 0.05, 0.75],
         pieces=[

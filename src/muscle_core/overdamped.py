@@ -69,22 +69,21 @@ class OverdampedChain:
         hi = float(np.max(h + a * fv(fv.e_max)))
         t = min(max(self.tension, lo), hi)
         tol = 1e-13 * lam.size
-        for _ in range(100):
+        for _ in range(200):
             e = fv.inverse((t - h) / a)
             g = float(e.sum())
-            if abs(g) <= tol:
+            if abs(g) <= tol or hi - lo <= 1e-15 * max(1.0, abs(t)):
                 break
             if g > 0:
                 hi = t
             else:
                 lo = t
-            _, dfv = fv.value_and_derivative(e)
-            slope = float(np.sum(1.0 / np.maximum(a * dfv, 1e-12)))
-            step = t - g / slope
+            # dg/dT = sum de_i/dT; a segment on a flat part of F_V does not respond
+            gain = a * fv.derivative(e)
+            slope = float(np.sum(np.where(gain > 1e-9, 1.0 / np.maximum(gain, 1e-9), 0.0)))
+            step = t - g / slope if slope > 0 else lo - 1.0
+            # Newton inside the bracket, bisection otherwise (rtsafe)
             t = step if lo < step < hi else 0.5 * (lo + hi)
-            if hi - lo <= 1e-15 * max(1.0, abs(t)):
-                e = fv.inverse((t - h) / a)
-                break
         e -= e.mean()  # the last round-off, so that sum(l) stays exact
         self.tension = t
         return e, t

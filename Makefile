@@ -1,0 +1,40 @@
+# Set-up and everyday commands. Every target installs what it needs first.
+PYTHON ?= python3
+VENV   ?= .venv
+BIN     = $(VENV)/bin
+PORT   ?= 5006
+
+.PHONY: setup chromium serve test lint bench reproduce
+
+$(BIN)/muscle-core: pyproject.toml requirements.lock
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -c requirements.lock -e ".[app,sweep,test,dev]"
+	touch $@
+
+setup: $(BIN)/muscle-core
+
+# Debian's Chromium for the browser tests (Playwright cannot download its own here).
+chromium:
+	@test -x /usr/bin/chromium || { \
+	  SUDO=$$( [ "$$(id -u)" = 0 ] || echo sudo ); \
+	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq chromium >/dev/null; }
+
+serve: setup
+	$(BIN)/panel serve app --port $(PORT) --address 0.0.0.0 --allow-websocket-origin localhost:$(PORT) --show
+
+# pytest exits 5 when it collects nothing; that is not a pass.
+test: setup chromium
+	$(BIN)/python -m pytest; rc=$$?; \
+	if [ $$rc -eq 5 ]; then echo "pytest collected no tests" >&2; exit 1; fi; exit $$rc
+
+lint: setup
+	$(BIN)/ruff check src app tests benchmarks
+	$(BIN)/ruff format --check src app tests benchmarks
+	$(BIN)/mypy
+
+bench: setup
+	$(BIN)/python benchmarks/run_all.py
+
+reproduce: setup
+	$(BIN)/muscle-core reproduce --out out/figures

@@ -1,0 +1,95 @@
+"""The command line contract of DESIGN.md: JSON on stdout, one-line refusals, exit 2."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+
+def run(*args):
+    return subprocess.run(
+        [sys.executable, "-m", "muscle_core.cli", *args],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+
+
+def test_curve_json():
+    p = run("curve", "--json")
+    assert p.returncode == 0, p.stderr
+    out = json.loads(p.stdout)
+    for key in (
+        "stretch",
+        "active",
+        "passive",
+        "base",
+        "total",
+        "dip",
+        "chi_critical",
+        "slope_at_lambda_m",
+    ):
+        assert key in out
+    np.testing.assert_allclose(
+        np.add(np.add(out["active"], out["passive"]), out["base"]), out["total"], atol=1e-12
+    )
+    lo, hi = out["dip"]
+    assert lo == pytest.approx(0.977, abs=1e-3) and hi == pytest.approx(1.3405, abs=1e-3)
+    assert out["slope_at_lambda_m"] == pytest.approx(-1.307, abs=1e-3)
+
+
+def test_spectrum_json():
+    p = run("spectrum", "--json", "--lambda-m", "0.85", "--segments", "10")
+    out = json.loads(p.stdout)
+    assert len(out["undamped"]) == len(out["damped"]) == 18
+    assert out["stable"] is True and out["max_real_damped"] < 0
+    p = run("spectrum", "--json", "--segments", "120000")  # beyond what simulate takes
+    assert p.returncode == 0 and json.loads(p.stdout)["stable"] is False
+
+
+def test_simulate_json():
+    p = run("simulate", "--json", "--t-end", "4", "--frames", "41")
+    assert p.returncode == 0, p.stderr
+    out = json.loads(p.stdout)
+    assert len(out["time"]) == 41 and np.shape(out["stretch"]) == (41, 17)
+    assert out["stable"] is False and out["split"] is True
+    assert out["growth_rate_measured"] == pytest.approx(out["growth_rate_predicted"], rel=0.15)
+    for key in ("name", "steps", "rhs_evaluations", "wall_seconds", "success"):
+        assert key in out["solver"]
+    # stdout holds exactly one JSON object
+    assert p.stdout.strip().count("\n") == 0
+
+
+@pytest.mark.parametrize(
+    "args, option",
+    [
+        (["--segments", "2"], "--segments"),
+        (["--segments", "200000"], "--segments"),
+        (["--lambda-m", "nan"], "--lambda-m"),
+        (["--chi-bm", "inf"], "--chi-bm"),
+        (["--chi-bm", "1.5"], "--chi-bm"),
+        (["--nu", "0.5"], "--nu"),
+        (["--kappa-ratio", "0"], "--kappa-ratio"),
+        (["--curves", "hill"], "--curves"),
+        (["--t-end", "0"], "--t-end"),
+        (["--t-end", "-1"], "--t-end"),
+        (["--seed", "1.5"], "--seed"),
+        (["--activation", "x"], "--activation"),
+    ],
+)
+def test_bad_input_is_one_line_exit_2(args, option):
+    p = run("simulate", "--json", *args)
+    assert p.returncode == 2
+    assert p.stdout == ""
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and option in lines[0] and "Traceback" not in p.stderr
+    assert any(ch in lines[0] for ch in "[(") or "one of" in lines[0]  # names the range
+
+
+def test_console_script_is_installed():
+    exe = Path(sys.executable).parent / "muscle-core"
+    p = subprocess.run([str(exe), "--version"], capture_output=True, text=True)
+    assert p.returncode == 0 and "muscle-core" in p.stdout

@@ -1,0 +1,31 @@
+"""Claim 1: the moving-end chain converges at first order to the continuum problem."""
+
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+
+from muscle_core import Muscle
+from muscle_core.continuum import MovingEnd, convergence_study, simulate_moving_end
+
+
+def test_convergence_is_first_order():
+    study = convergence_study(segments=(16, 32, 64, 128, 256))
+    assert all(0.8 < p < 1.25 for p in study.orders), study.orders
+    # the differences shrink: the sequence converges
+    assert study.differences[-1] < study.differences[0] / 4
+
+
+def test_late_state_is_the_static_equilibrium():
+    """Under a constant load the muscle comes to rest where F(l, 0) = F_ext."""
+    m = Muscle()
+    prob = MovingEnd(m, segments=32, drop=0.1, ramp=0.5, t_end=12.0)
+    res = simulate_moving_end(prob, frames=3)
+    target = prob.load(prob.t_end)
+    lam_star = brentq(lambda x: float(m.force(x, 0.0)) / m.f0 - target, 0.7, 1.0)
+    assert res.end_displacement[-1] == pytest.approx((lam_star - 1.0) * m.length, rel=1e-3)
+    np.testing.assert_allclose(res.stretch[-1], lam_star, atol=1e-4)
+
+
+def test_bad_problem_is_refused():
+    with pytest.raises(ValueError, match="drop"):
+        MovingEnd(Muscle(), drop=1.5)
