@@ -1,4 +1,4 @@
-"""Command line: ``muscle-core {curve,spectrum,simulate,reproduce} [options] [--json]``.
+"""Command line: ``muscle-core {curve,spectrum,simulate,reproduce,sweep} [options] [--json]``.
 
 Every sub-command takes the model options, checks them against the ranges declared on
 :class:`Muscle` and :class:`Chain`, and with ``--json`` prints exactly one JSON object on
@@ -16,7 +16,7 @@ from typing import Any, NoReturn
 import numpy as np
 
 from . import __version__
-from .chain import Chain, simulate
+from .chain import MAX_SEGMENTS, Chain, simulate
 from .integrate import METHODS
 from .muscle import Muscle
 from .validation import allowed, coerce
@@ -110,8 +110,8 @@ def cmd_spectrum(args: argparse.Namespace, chain: Chain) -> dict[str, Any]:
 
     und, dam, rep = undamped_spectrum(chain), damped_spectrum(chain), report(chain)
     return {
-        "undamped": [[float(z.real), float(z.imag)] for z in und],
-        "damped": [[float(z.real), float(z.imag)] for z in dam],
+        "undamped": np.column_stack([und.real, und.imag]).tolist(),
+        "damped": np.column_stack([dam.real, dam.imag]).tolist(),
         "max_real_undamped": float(und.real.max()),
         "max_real_damped": float(dam.real.max()),
         "stable": rep.stable,
@@ -146,6 +146,106 @@ def cmd_reproduce(args: argparse.Namespace, chain: Chain) -> dict[str, Any]:
     return reproduce(args.out, progress=not args.json)
 
 
+#: the stability map of the dashboard: the paper's lambda_M range, chi_BM up to 2 x 0.0015
+DEFAULT_GRID = ("lambda_m=0.5:1.7:121", "chi_bm=0:0.003:61")
+
+
+def cmd_sweep(args: argparse.Namespace, chain: Chain) -> dict[str, Any]:
+    """A stability map over ``--grid`` axes: linear, plus simulation ensembles with
+    ``--nonlinear``, locally or on the Dask cluster at ``--scheduler``."""
+    import time
+
+    from . import sweep
+
+    axes: dict[str, Any] = {}
+    for spec in args.grid or DEFAULT_GRID:
+        key, values = sweep.parse_grid(spec, label="--grid")
+        if key in axes:
+            raise ValueError(f"--grid {key} is given twice")
+        axes[key] = values
+    out_path = sweep.check_output_path(args.out, label="--out") if args.out else None
+    if args.scheduler and not args.nonlinear:
+        raise ValueError(
+            "--scheduler applies to --nonlinear ensembles; the linear map runs locally"
+        )
+    workers = None
+    if args.workers is not None:
+        workers = _whole(args.workers, "--workers", 1, 1024)
+    seeds = sweep.parse_seeds(args.seeds, label="--seeds")
+    start = time.perf_counter()
+    if args.nonlinear:
+        ds = sweep.ensemble_map(
+            axes,
+            seeds,
+            chain,
+            method=args.method,
+            rtol=args.rtol,
+            scheduler=args.scheduler,
+            workers=workers,
+            progress=not args.no_progress,
+        )
+    else:
+        ds = sweep.linear_map(axes, chain)
+    wall = time.perf_counter() - start
+    if out_path is not None:
+        sweep.save(ds, out_path)
+    result = sweep.summary(ds)
+    result.update(out=str(out_path) if out_path else None, wall_seconds=wall)
+    if result.get("interrupted"):
+        where = f"; partial results in {out_path}" if out_path else ""
+        print(
+            f"muscle-core: interrupted: {result['simulations_done']} of "
+            f"{result['simulations']} simulations done{where}",
+            file=sys.stderr,
+        )
+    return result
+
+
+def _whole(raw: str, label: str, lo: int, hi: int) -> int:
+    try:
+        value = float(raw)
+    except ValueError:
+        value = float("nan")
+    if not (np.isfinite(value) and value == int(value) and lo <= value <= hi):
+        raise ValueError(f"{label} must be a whole number in [{lo}, {hi}]; got {raw!r}")
+    return int(value)
+
+
+def _add_sweep_options(s: argparse.ArgumentParser) -> None:
+    g = s.add_argument_group("grid and execution")
+    g.add_argument(
+        "--grid",
+        action="append",
+        metavar="NAME=SPEC",
+        help="an axis: NAME=START:STOP:COUNT or NAME=V1,V2,...; NAME one of lambda_m, "
+        "chi_bm, kappa_ratio, segments, activation, curves; repeat for more axes "
+        f"(default: {' '.join(DEFAULT_GRID)})",
+    )
+    g.add_argument(
+        "--nonlinear",
+        action="store_true",
+        help="also simulate every point from several seeds (final spread, split, time)",
+    )
+    g.add_argument(
+        "--seeds",
+        default="4",
+        help="seeds per point: a count n (seeds 0..n-1) or a list 3,7,11; default 4",
+    )
+    g.add_argument("--out", default=None, help="write the map to FILE.nc (netCDF) or FILE.csv")
+    g.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="run the ensembles on the Dask cluster at ADDRESS (e.g. tcp://10.0.0.5:8786)",
+    )
+    g.add_argument(
+        "--workers",
+        default=None,
+        help="local worker processes for ensembles (default: one per CPU; 1 = in process)",
+    )
+    g.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+
+
 def _summary(name: str, out: dict[str, Any]) -> str:
     """A few human lines instead of the full arrays."""
     skip = {"stretch", "active", "passive", "base", "total", "time", "undamped", "damped"}
@@ -164,6 +264,7 @@ COMMANDS: dict[str, tuple[Callable[[argparse.Namespace, Chain], dict[str, Any]],
     "spectrum": (cmd_spectrum, "undamped (paper) and damped eigenvalue spectra"),
     "simulate": (cmd_simulate, "integrate the chain and compare growth rates"),
     "reproduce": (cmd_reproduce, "write every figure of the paper and summary.json"),
+    "sweep": (cmd_sweep, "stability map over a parameter grid, locally or on a Dask cluster"),
 }
 
 
@@ -174,11 +275,13 @@ def parser() -> argparse.ArgumentParser:
     for name, (_, help_) in COMMANDS.items():
         s = sub.add_parser(name, help=help_, description=help_)
         _add_model_options(s)
-        if name == "simulate":
+        if name in ("simulate", "sweep"):
             s.add_argument("--method", choices=METHODS, default="cvode", help="integrator")
             s.add_argument("--rtol", type=float, default=None, help="relative tolerance")
         if name == "reproduce":
             s.add_argument("--out", required=True, help="output directory")
+        if name == "sweep":
+            _add_sweep_options(s)
     return p
 
 
@@ -186,6 +289,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser().parse_args(argv)
     try:
         chain = build_chain(args)
+        if args.command == "simulate" and chain.segments > MAX_SEGMENTS:
+            raise ValueError(
+                f"--segments must be a whole number in [3, {MAX_SEGMENTS}] for simulate; "
+                f"got {chain.segments}"
+            )
         if getattr(args, "rtol", None) is not None and not (0 < args.rtol < 1):
             raise ValueError(f"--rtol must be a number in (0, 1); got {args.rtol:g}")
     except ValueError as exc:
@@ -202,6 +310,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         sys.stdout.write("\n")
     else:
         print(_summary(args.command, out))
+    if out.get("interrupted"):  # sweep: Ctrl-C, partial results kept
+        return 130
     solver = out.get("solver")
     return 1 if isinstance(solver, dict) and not solver.get("success", True) else 0
 
