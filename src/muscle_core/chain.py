@@ -23,6 +23,7 @@ import numpy as np
 import param
 from numpy.typing import NDArray
 
+from .curves import StackedPiecewise
 from .integrate import LBAND, UBAND, Integration, integrate
 from .muscle import Muscle
 
@@ -107,6 +108,9 @@ class ChainODE:
         )
         self._base = mu.base
         self._chi, self._act = mu.chi_bm, mu.activation
+        self._stacked = None
+        if fam.velocity.piecewise is not None and fam.passive.piecewise is not None:
+            self._stacked = StackedPiecewise(fam.velocity.piecewise, fam.passive.piecewise)
         self._pad = np.zeros(2 * self.n + 2)
 
     # -- helpers ---------------------------------------------------------------------
@@ -122,11 +126,15 @@ class ChainODE:
     def force(self, lam: Array, e: Array) -> Array:
         """F / F0 of every segment."""
         chi = self._chi
+        if self._stacked is not None:
+            fv, fp = self._stacked.values(e, lam)
+        else:
+            fv, fp = self._fv_value(e), self._fp_value(lam)
         hill = self._fa_value(lam)
-        hill *= self._fv_value(e)
+        hill *= fv
         if self._act != 1.0:
             hill *= self._act
-        hill += self._fp_value(lam)
+        hill += fp
         if chi:
             return (1.0 - chi) * hill + chi * self._base(lam)
         return hill
@@ -278,10 +286,10 @@ def simulate(
     except (RuntimeError, FloatingPointError) as exc:
         run = Integration(t_eval[:1], y0[None, :], False, f"solver failed: {exc}", method, 0, 0, 0)
     wall = time.perf_counter() - start
-    lam = np.empty((run.t.size, ode.n))
-    rate = np.empty((run.t.size, ode.n))
-    for j in range(run.t.size):
-        lam[j], rate[j] = ode.stretch_rate(run.y[j])
+    padded = np.zeros((run.t.size, ode.size + 4))
+    padded[:, 2:-2] = run.y
+    lam = chain.lambda_m + np.diff(padded[:, 0::2], axis=1)
+    rate = np.diff(padded[:, 1::2], axis=1)
     force = chain.muscle.force(lam, rate)
     return SimulationResult(
         run.t,

@@ -31,6 +31,7 @@ __all__ = [
     "DeGroote2016ForceVelocity",
     "DeGroote2016PassiveForceLength",
     "PiecewisePolynomial",
+    "StackedPiecewise",
     "SFUActiveForceLength",
     "SFUForceVelocity",
     "SFUPassiveForceLength",
@@ -46,6 +47,8 @@ class Curve(ABC):
 
     #: where the constants come from
     source: str = ""
+    #: the curve as a PiecewisePolynomial, when it is one (lets the chain fuse curves)
+    piecewise: PiecewisePolynomial | None = None
 
     def __call__(self, x: ArrayLike) -> Array:
         return self.value(x)
@@ -161,6 +164,58 @@ class PiecewisePolynomial:
         return y, dy
 
 
+class StackedPiecewise:
+    """Two piecewise polynomials evaluated in one pass: one search, one gather, one Horner.
+
+    For a right-hand side called thousands of times on a few dozen segments, numpy's
+    per-call overhead dominates; stacking F_V(e) and F_P(l) halves it. ``lower`` must be
+    constant outside its breakpoints and ``upper`` constant below its first one, so that
+    clipping the inputs is exact; the lower input is then shifted below the upper's range.
+    """
+
+    def __init__(self, lower: PiecewisePolynomial, upper: PiecewisePolynomial) -> None:
+        def const(k: int, pp: PiecewisePolynomial) -> bool:
+            return bool(np.all(pp.coeffs[k, :-1] == 0.0))
+
+        if not (const(0, lower) and const(-1, lower) and const(0, upper)):
+            raise ValueError("stacking needs constant outer pieces")
+        self.lower_clip = (lower.breaks[0] - 1.0, lower.breaks[-1] + 1.0)
+        self.upper_min = upper.breaks[0] - 1.0
+        sep = self.upper_min - 1.0
+        self.offset = sep - 1.0 - self.lower_clip[1]
+        degree = max(lower.coeffs.shape[1], upper.coeffs.shape[1])
+
+        def padded(c: Array) -> Array:
+            out = np.zeros((c.shape[0], degree))
+            out[:, degree - c.shape[1] :] = c
+            return out
+
+        self.breaks = np.concatenate([lower.breaks + self.offset, [sep], upper.breaks])
+        self.shifts = np.concatenate([lower.shifts + self.offset, upper.shifts])
+        self.coeffs = np.vstack([padded(lower.coeffs), padded(upper.coeffs)])
+        self.n_lower = 0
+        self._buf = np.empty(0)
+
+    def values(self, x_lower: Array, x_upper: Array) -> tuple[Array, Array]:
+        """(lower(x_lower), upper(x_upper)) for 1-D inputs."""
+        n = x_lower.size
+        if self._buf.size != n + x_upper.size:
+            self._buf = np.empty(n + x_upper.size)
+        z = self._buf
+        np.clip(x_lower, *self.lower_clip, out=z[:n])
+        z[:n] += self.offset
+        np.maximum(x_upper, self.upper_min, out=z[n:])
+        k = self.breaks.searchsorted(z, side="right")
+        c = self.coeffs[k]
+        dx = z - self.shifts[k]
+        y = c[:, 0] * dx
+        for j in range(1, c.shape[1] - 1):
+            y += c[:, j]
+            y *= dx
+        y += c[:, -1]
+        return y[:n], y[n:]
+
+
 # --------------------------------------------------------------------------------------
 # SFU (sfu-nml/flexodeal, flexodeal.cc): the SFU muscle group's own curves, the default.
 # --------------------------------------------------------------------------------------
@@ -215,7 +270,7 @@ class SFUPassiveForceLength(Curve):
     """Piecewise quadratic passive curve, zero for l <= 1, linear beyond l = 1.65."""
 
     source = _FLEXODEAL
-    _pp = PiecewisePolynomial(
+    piecewise = PiecewisePolynomial(
         breaks=[1.0, 1.25, 1.5, 1.65],
         pieces=[
             [0.0],
@@ -228,10 +283,10 @@ class SFUPassiveForceLength(Curve):
     )
 
     def value(self, x: ArrayLike) -> Array:
-        return self._pp.value(x)
+        return self.piecewise.value(x)
 
     def value_and_derivative(self, x: ArrayLike) -> tuple[Array, Array]:
-        return self._pp.value_and_derivative(x)
+        return self.piecewise.value_and_derivative(x)
 
 
 class SFUForceVelocity(ForceVelocityCurve):
@@ -244,7 +299,7 @@ class SFUForceVelocity(ForceVelocityCurve):
     source = _FLEXODEAL
     e_min, e_max = -1.2, 0.75
     knots = (-0.25, 0.0, 0.05)
-    _pp = PiecewisePolynomial(
+    piecewise = PiecewisePolynomial(
         breaks=[-1.2, -0.25, 0.0, 0.05, 0.75],
         pieces=[
             [0.0],
@@ -258,10 +313,10 @@ class SFUForceVelocity(ForceVelocityCurve):
     )
 
     def value(self, x: ArrayLike) -> Array:
-        return self._pp.value(x)
+        return self.piecewise.value(x)
 
     def value_and_derivative(self, x: ArrayLike) -> tuple[Array, Array]:
-        return self._pp.value_and_derivative(x)
+        return self.piecewise.value_and_derivative(x)
 
 
 # --------------------------------------------------------------------------------------
