@@ -23,9 +23,8 @@ import numpy as np
 import param
 from numpy.typing import NDArray
 
-from .curves import StackedPiecewise
 from .integrate import LBAND, UBAND, Integration, integrate
-from .muscle import Muscle
+from .muscle import HillForce, Muscle
 
 __all__ = ["DEFAULT_RTOL", "MAX_SEGMENTS", "Chain", "ChainODE", "SimulationResult", "simulate"]
 
@@ -94,23 +93,12 @@ class ChainODE:
 
     def __init__(self, chain: Chain) -> None:
         mu = chain.muscle
-        fam = mu.family
         self.n = chain.segments
         self.size = 2 * (self.n - 1)
         self.lambda_m = chain.lambda_m
         self.eps0 = mu.eps0
         self.gain = mu.f0 / (chain.node_mass * chain.segment_length * mu.eps0)
-        self._fa, self._fp, self._fv = fam.active, fam.passive, fam.velocity
-        self._fa_value, self._fp_value, self._fv_value = (
-            fam.active.value,
-            fam.passive.value,
-            fam.velocity.value,
-        )
-        self._base = mu.base
-        self._chi, self._act = mu.chi_bm, mu.activation
-        self._stacked = None
-        if fam.velocity.piecewise is not None and fam.passive.piecewise is not None:
-            self._stacked = StackedPiecewise(fam.velocity.piecewise, fam.passive.piecewise)
+        self.hill = HillForce(mu)
         self._pad = np.zeros(2 * self.n + 2)
 
     # -- helpers ---------------------------------------------------------------------
@@ -123,45 +111,13 @@ class ChainODE:
         e = p[3::2] - p[1:-2:2]
         return lam, e
 
-    def force(self, lam: Array, e: Array) -> Array:
-        """F / F0 of every segment."""
-        chi = self._chi
-        if self._stacked is not None:
-            fv, fp = self._stacked.values(e, lam)
-        else:
-            fv, fp = self._fv_value(e), self._fp_value(lam)
-        hill = self._fa_value(lam)
-        hill *= fv
-        if self._act != 1.0:
-            hill *= self._act
-        hill += fp
-        if chi:
-            return (1.0 - chi) * hill + chi * self._base(lam)
-        return hill
-
-    def force_and_slopes(self, lam: Array, e: Array) -> tuple[Array, Array, Array]:
-        """(F, dF/dl, dF/de) / F0 of every segment."""
-        chi, act = self._chi, self._act
-        fa, dfa = self._fa.value_and_derivative(lam)
-        fp, dfp = self._fp.value_and_derivative(lam)
-        fv, dfv = self._fv.value_and_derivative(e)
-        f = act * fa * fv + fp
-        k = act * dfa * fv + dfp
-        c = act * fa * dfv
-        if chi:
-            fn, dfn = self._base.value_and_derivative(lam)
-            f = (1.0 - chi) * f + chi * fn
-            k = (1.0 - chi) * k + chi * dfn
-            c = (1.0 - chi) * c
-        return f, k, c
-
     # -- right-hand side and Jacobian ----------------------------------------------------
     def rhs(self, t: float, y: Array, out: Array | None = None) -> Array:
         p = self._pad
         p[2:-2] = y
         lam = p[2::2] - p[0:-2:2]
         lam += self.lambda_m
-        f = self.force(lam, p[3::2] - p[1:-2:2])
+        f = self.hill(lam, p[3::2] - p[1:-2:2])
         if out is None:
             out = np.empty(self.size)
         np.multiply(y[1::2], self.eps0, out=out[0::2])
@@ -177,7 +133,7 @@ class ChainODE:
         (x_i - x_{i-1}, w_i - w_{i-1}). K = dF/dl and C = dF/de per segment.
         """
         lam, e = self.stretch_rate(y)
-        _, k, c = self.force_and_slopes(lam, e)
+        _, k, c = self.hill.with_slopes(lam, e)
         k *= self.gain
         c *= self.gain
         ab = np.zeros((LBAND + UBAND + 1, self.size))

@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .integrate import LBAND, UBAND, integrate
-from .muscle import Muscle
+from .muscle import HillForce, Muscle
 
 __all__ = [
     "ConvergenceStudy",
@@ -70,15 +70,13 @@ class MovingEndODE:
 
     def __init__(self, problem: MovingEnd) -> None:
         mu = problem.muscle
-        fam = mu.family
         self.problem = problem
         self.n = problem.segments
         self.size = 2 * self.n
         dx = mu.length / self.n
         self.eps0 = mu.eps0
         self.gain = mu.f0 / (mu.mass / self.n * dx * mu.eps0)
-        self._fa, self._fp, self._fv = fam.active, fam.passive, fam.velocity
-        self._base, self._chi, self._act = mu.base, mu.chi_bm, mu.activation
+        self.hill = HillForce(mu)
         self._pad = np.zeros(self.size + 2)
 
     def stretch_rate(self, y: Array) -> tuple[Array, Array]:
@@ -86,20 +84,9 @@ class MovingEndODE:
         p[2:] = y
         return 1.0 + p[2::2] - p[0:-2:2], p[3::2] - p[1:-2:2]
 
-    def _slopes(self, lam: Array, e: Array) -> tuple[Array, Array, Array]:
-        chi, act = self._chi, self._act
-        fa, dfa = self._fa.value_and_derivative(lam)
-        fp, dfp = self._fp.value_and_derivative(lam)
-        fv, dfv = self._fv.value_and_derivative(e)
-        fn, dfn = self._base.value_and_derivative(lam)
-        f = (1.0 - chi) * (act * fa * fv + fp) + chi * fn
-        k = (1.0 - chi) * (act * dfa * fv + dfp) + chi * dfn
-        c = (1.0 - chi) * act * fa * dfv
-        return f, k, c
-
     def rhs(self, t: float, y: Array, out: Array | None = None) -> Array:
         lam, e = self.stretch_rate(y)
-        f = self._slopes(lam, e)[0]
+        f = self.hill(lam, e)
         if out is None:
             out = np.empty(self.size)
         out[0::2] = self.eps0 * y[1::2]
@@ -110,7 +97,7 @@ class MovingEndODE:
     def jac_banded(self, t: float, y: Array) -> Array:
         """As ChainODE.jac_banded, without the missing segment N + 1 on the last node."""
         lam, e = self.stretch_rate(y)
-        _, k, c = self._slopes(lam, e)
+        _, k, c = self.hill.with_slopes(lam, e)
         k, c = self.gain * k, self.gain * c
         kn = np.append(k[1:], 0.0)  # segment i+1 of node i; the load does not move
         cn = np.append(c[1:], 0.0)

@@ -20,11 +20,11 @@ import param
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import brentq, minimize_scalar
 
-from .curves import FAMILIES, CurveFamily, get_family
+from .curves import FAMILIES, CurveFamily, StackedPiecewise, get_family
 from .material import LAME_CONVENTIONS, NeoHookean
 from .scaling import re_msk
 
-__all__ = ["CriticalChi", "Muscle", "StaticCurve"]
+__all__ = ["CriticalChi", "HillForce", "Muscle", "StaticCurve"]
 
 Array = NDArray[np.float64]
 
@@ -95,16 +95,10 @@ class Muscle(param.Parameterized):
         self, stretch: ArrayLike, rate: ArrayLike
     ) -> tuple[Array, Array, Array]:
         """(F, dF/dl, dF/de) in newtons at stretch l and normalised strain rate e."""
-        fam, chi, a = self.family, self.chi_bm, self.activation
-        fa, dfa = fam.active.value_and_derivative(stretch)
-        fp, dfp = fam.passive.value_and_derivative(stretch)
-        fv, dfv = fam.velocity.value_and_derivative(rate)
-        fnh, dfnh = self.base.value_and_derivative(stretch)
-        hill = (1.0 - chi) * self.f0
-        force = hill * (a * fa * fv + fp) + chi * self.f0 * fnh
-        d_stretch = hill * (a * dfa * fv + dfp) + chi * self.f0 * dfnh
-        d_rate = hill * a * fa * dfv
-        return force, d_stretch, d_rate
+        f, k, c = HillForce(self).with_slopes(
+            np.asarray(stretch, dtype=float), np.asarray(rate, dtype=float)
+        )
+        return self.f0 * f, self.f0 * k, self.f0 * c
 
     def force(self, stretch: ArrayLike, rate: ArrayLike = 0.0) -> Array:
         """F(l, e) in newtons (eq. force_hill_plus_bm, times activation)."""
@@ -178,6 +172,60 @@ class Muscle(param.Parameterized):
         )
         x_star, chi = (float(res.x), -float(res.fun)) if -res.fun > b[k] else (grid[k], b[k])
         return CriticalChi(float(chi), float(x_star), below)
+
+
+class HillForce:
+    """F / F0 of one muscle setting, for hot loops (eq. force_hill_plus_bm over F0).
+
+        F / F0 = (1 - chi) [a F_A(l) F_V(e) + F_P(l)] + chi F_NH(l)
+               = H(l) + A(l) F_V(e),   H = (1 - chi) F_P + chi F_NH,   A = (1 - chi) a F_A.
+
+    It holds the curve objects and constants, so a right-hand side pays no parameter
+    look-ups, and evaluates F_V and F_P in one stacked pass when both are piecewise.
+    """
+
+    def __init__(self, muscle: Muscle) -> None:
+        fam = muscle.family
+        self.active, self.passive, self.velocity = fam.active, fam.passive, fam.velocity
+        self.base = muscle.base
+        self.chi, self.activation = float(muscle.chi_bm), float(muscle.activation)
+        self._stacked = None
+        if fam.velocity.piecewise is not None and fam.passive.piecewise is not None:
+            self._stacked = StackedPiecewise(fam.velocity.piecewise, fam.passive.piecewise)
+
+    def __call__(self, lam: Array, e: Array) -> Array:
+        """F / F0 for 1-D arrays of stretch and normalised strain rate."""
+        if self._stacked is not None:
+            fv, fp = self._stacked.values(e, lam)
+        else:
+            fv, fp = self.velocity.value(e), self.passive.value(lam)
+        f = self.active.value(lam)
+        f *= fv
+        if self.activation != 1.0:
+            f *= self.activation
+        f += fp
+        if self.chi:
+            f *= 1.0 - self.chi
+            f += self.chi * self.base(lam)
+        return f
+
+    def with_slopes(self, lam: Array, e: Array) -> tuple[Array, Array, Array]:
+        """(F, dF/dl, dF/de) / F0."""
+        chi, act = self.chi, self.activation
+        fa, dfa = self.active.value_and_derivative(lam)
+        fp, dfp = self.passive.value_and_derivative(lam)
+        fv, dfv = self.velocity.value_and_derivative(e)
+        fn, dfn = self.base.value_and_derivative(lam)
+        hill = 1.0 - chi
+        f = hill * (act * fa * fv + fp) + chi * fn
+        k = hill * (act * dfa * fv + dfp) + chi * dfn
+        c = hill * act * fa * dfv
+        return f, k, c
+
+    def split(self, lam: Array) -> tuple[Array, Array]:
+        """(H, A) with F / F0 = H + A F_V(e): the overdamped balance inverts F_V."""
+        h = (1.0 - self.chi) * self.passive.value(lam) + self.chi * self.base(lam)
+        return h, (1.0 - self.chi) * self.activation * self.active.value(lam)
 
 
 @dataclass(frozen=True)

@@ -20,6 +20,7 @@ from numpy.typing import NDArray
 from scipy.integrate import solve_ivp
 
 from .chain import Chain, SimulationResult
+from .muscle import HillForce
 
 __all__ = ["OverdampedChain", "simulate_overdamped"]
 
@@ -31,20 +32,11 @@ class OverdampedChain:
 
     def __init__(self, chain: Chain) -> None:
         mu = chain.muscle
-        fam = mu.family
         self.chain = chain
         self.eps0 = mu.eps0
-        self._fa, self._fp, self._fv = fam.active, fam.passive, fam.velocity
-        self._base, self._chi, self._act = mu.base, mu.chi_bm, mu.activation
-        self.tension = float(fam.velocity(0.0))  # warm start, in units of F0
+        self.hill = HillForce(mu)
+        self.tension = float(self.hill.velocity(0.0))  # warm start, in units of F0
         self.n_rhs = 0
-
-    def _split(self, lam: Array) -> tuple[Array, Array]:
-        """(velocity-independent part H_i, velocity gain A_i) of F / F0 = H + A F_V(e)."""
-        chi = self._chi
-        h = (1.0 - chi) * self._fp(lam) + chi * self._base(lam)
-        a = (1.0 - chi) * self._act * self._fa(lam)
-        return h, a
 
     def rates(self, lam: Array, *, strict: bool = True) -> tuple[Array, float]:
         """Strain rates e_i (normalised by eps0) and tension T / F0 at stretches l.
@@ -53,7 +45,7 @@ class OverdampedChain:
         balance does not fix a strain rate; otherwise such a segment moves at the
         curve's extreme rate (only trial stages of the integrator go there).
         """
-        h, a = self._split(lam)
+        h, a = self.hill.split(lam)
         if np.any(a <= 0.0):
             if strict:
                 i = int(np.argmin(a))
@@ -63,7 +55,7 @@ class OverdampedChain:
                     f"l = {lam[i]:.4f}"
                 )
             a = np.maximum(a, 1e-12)
-        fv = self._fv
+        fv = self.hill.velocity
         # below lo every e_i sits at e_min (sum < 0), above hi at e_max (sum > 0)
         lo = float(np.min(h + a * fv(fv.e_min)))
         hi = float(np.max(h + a * fv(fv.e_max)))
