@@ -39,7 +39,13 @@ DEFAULT_RTOL = 1e-4
 class Chain(param.Parameterized):
     """The isometric chain experiment of the paper (its Section 2.1), SI units."""
 
-    muscle = param.ClassSelector(class_=Muscle, doc="Material and physical constants.")
+    muscle = param.ClassSelector(
+        class_=Muscle,
+        default=Muscle(),
+        instantiate=True,
+        allow_None=False,
+        doc="Material and physical constants.",
+    )
     lambda_m = param.Number(1.15, bounds=(0.4, 1.8), doc="Whole-muscle stretch lambda_M.")
     segments = param.Integer(
         17,
@@ -57,7 +63,7 @@ class Chain(param.Parameterized):
         6.0, bounds=(0.0, 1e4), inclusive_bounds=(False, True), doc="Muscle time to run, s."
     )
     frames = param.Integer(201, bounds=(2, 100_001), doc="Number of stored output times.")
-    model = param.Selector(
+    model = param.Selector[str](
         default="inertial", objects=["inertial", "overdamped"], doc="With or without inertia."
     )
 

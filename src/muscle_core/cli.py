@@ -14,6 +14,7 @@ from collections.abc import Callable, Sequence
 from typing import Any, NoReturn
 
 import numpy as np
+import param
 
 from . import __version__
 from .chain import MAX_SEGMENTS, Chain, simulate
@@ -24,7 +25,7 @@ from .validation import allowed, coerce
 __all__ = ["build_chain", "main"]
 
 #: option -> (owner class, parameter name)
-MODEL_OPTIONS: dict[str, tuple[type, str]] = {
+MODEL_OPTIONS: dict[str, tuple[type[param.Parameterized], str]] = {
     "--lambda-m": (Chain, "lambda_m"),
     "--segments": (Chain, "segments"),
     "--chi-bm": (Muscle, "chi_bm"),
@@ -65,7 +66,7 @@ def _add_model_options(p: argparse.ArgumentParser) -> None:
             dest=name,
             metavar=opt.strip("-").upper().replace("-", "_"),
             default=None,
-            help=f"{par.doc.rstrip('.')}{unit}; {allowed(par)}; default {par.default}",
+            help=f"{(par.doc or name).rstrip('.')}{unit}; {allowed(par)}; default {par.default}",
         )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 

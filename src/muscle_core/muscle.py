@@ -40,7 +40,7 @@ class Muscle(param.Parameterized):
     1060 kg/m^3 (DESIGN.md: the paper gives no density).
     """
 
-    curves = param.Selector(default="sfu", objects=list(FAMILIES), doc="Curve family.")
+    curves = param.Selector[str](default="sfu", objects=list(FAMILIES), doc="Curve family.")
     activation = param.Number(1.0, bounds=(0.0, 1.0), doc="Activation a, dimensionless.")
     chi_bm = param.Number(0.0, bounds=(0.0, 1.0), doc="Base-material fraction chi_BM.")
     kappa_ratio = param.Number(
@@ -49,7 +49,7 @@ class Muscle(param.Parameterized):
     nu = param.Number(
         0.499, bounds=(-1.0, 0.5), inclusive_bounds=(False, False), doc="Poisson's ratio."
     )
-    lame = param.Selector(default="paper", objects=list(LAME_CONVENTIONS), doc="Lamé form.")
+    lame = param.Selector[str](default="paper", objects=list(LAME_CONVENTIONS), doc="Lamé form.")
     f0 = param.Number(
         525.0, bounds=(0.0, 1e5), inclusive_bounds=(False, True), doc="Max isometric force F0, N."
     )
