@@ -41,7 +41,7 @@ import warnings
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -217,7 +217,9 @@ def parse_grid(spec: str, *, label: str = "--grid") -> tuple[str, NDArray[Any]]:
 
 def _check_axis(key: str, values: Iterable[Any], label: str) -> NDArray[Any]:
     owner = _OWNER[key]
-    out = [coerce(owner, key, v, label=label) for v in values]
+    values = list(values)
+    fast = _numbers_in_range(owner, key, values)
+    out = fast if fast is not None else [coerce(owner, key, v, label=label) for v in values]
     if not out:
         raise ValueError(f"{label} needs at least one value")
     if len(set(out)) != len(out):
@@ -228,6 +230,32 @@ def _check_axis(key: str, values: Iterable[Any], label: str) -> NDArray[Any]:
     if key == "segments":
         return np.array(out, dtype=np.int64)
     return np.array(out, dtype=np.float64)
+
+
+def _numbers_in_range(
+    owner: type[Muscle] | type[Chain], key: str, values: list[Any]
+) -> list[Any] | None:
+    """The values, if all are plain numbers that the parameter accepts (checked as one
+    array); None otherwise, so that :func:`coerce` finds the first bad one and says why."""
+    p = owner.param[key]
+    if key == "curves" or not all(
+        isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
+        for v in values
+    ):
+        return None
+    x = np.asarray(values, dtype=float)
+    lo, hi = p.bounds
+    inc_lo, inc_hi = p.inclusive_bounds
+    ok = np.isfinite(x)
+    if lo is not None:
+        ok &= (x >= lo) if inc_lo else (x > lo)
+    if hi is not None:
+        ok &= (x <= hi) if inc_hi else (x < hi)
+    if key == "segments":
+        ok &= x == np.round(x)
+    if not ok.all():
+        return None
+    return [int(v) for v in x] if key == "segments" else x.tolist()
 
 
 def grid_axes(
@@ -328,17 +356,20 @@ def max_growth_rate(
     max(r(p_1), r(p_{N-1})), with mu_1 = 4 sin^2(pi/2N), mu_{N-1} = 4 cos^2(pi/2N): two
     quadratics per point, whatever N. Ties go to k = N - 1.
     """
-    K, c, m_i, l_s, n = np.broadcast_arrays(
-        *(np.asarray(x, dtype=float) for x in (stiffness, damping, node_mass, segment_length,
-                                                  segments))
-    )  # fmt: skip
-    shape = K.shape
-    lo, hi = _mode_factors(n.ravel(), m_i.ravel(), l_s.ravel())
-    K, c = K.ravel(), c.ravel()
-    r_lo = _max_real_root(c * lo, K * lo)
-    r_hi = _max_real_root(c * hi, K * hi)
-    mode = np.where(r_hi >= r_lo, n.ravel().astype(np.int64) - 1, 1).reshape(shape)
-    return np.maximum(r_lo, r_hi).reshape(shape), mode
+    K = np.asarray(stiffness, dtype=float)
+    c = np.asarray(damping, dtype=float)
+    n = np.asarray(segments, dtype=np.int64)
+    # per-N factors on the (usually scalar) N, m_i, l_s, before broadcasting to the grid
+    lo, hi = _mode_factors(n, node_mass, segment_length)
+    shape = np.broadcast_shapes(K.shape, c.shape, lo.shape)
+
+    def top(f: Array) -> Array:
+        b, k = (np.atleast_1d(np.broadcast_to(x, shape)) for x in (c * f, K * f))
+        return _max_real_root(b, k).reshape(shape)
+
+    r_lo, r_hi = top(lo), top(hi)
+    mode = np.broadcast_to(np.where(r_hi >= r_lo, n - 1, 1), shape).astype(np.int64)
+    return np.maximum(r_lo, r_hi), mode
 
 
 def undamped_growth_rate(
@@ -431,8 +462,26 @@ def linear_map(
     paper's), ``stable`` (growth_rate < 0, as :func:`muscle_core.stability.report`),
     ``slope`` (dF/dl / F0), ``damping`` (c, N s) and ``mode``.
     """
-    base, muscle = _settings(base)
+    base, _ = _settings(base)
     ax = grid_axes(axes)
+    vals, out = _linear_arrays(ax, base)
+    swept = [k for k in GRID_PARAMETERS if k in ax]
+    keep = tuple(slice(None) if k in ax else 0 for k in GRID_PARAMETERS)
+    data = {name: (swept, arr[keep]) for name, arr in out.items()}
+    data["stable"] = (swept, out["growth_rate"][keep] < 0.0)
+    import xarray as xr
+
+    ds = xr.Dataset(data, coords=_coords(vals, ax))
+    ds.attrs.update(_attrs(base, ax))
+    _describe(ds)
+    return ds
+
+
+def _linear_arrays(
+    ax: Mapping[str, NDArray[Any]], base: Chain
+) -> tuple[dict[str, NDArray[Any]], dict[str, NDArray[Any]]]:
+    """Grid values and the linear results over all six grid dimensions (numpy only)."""
+    _, muscle = _settings(base)
     vals = _grid_values(ax, base)
     shape = tuple(vals[k].size for k in GRID_PARAMETERS)
     total = math.prod(shape)
@@ -468,16 +517,7 @@ def linear_map(
                 gu[s : s + _BLOCK] = undamped_growth_rate(kb, node_mass[j], seg_len[j], n)
             out["slope"][i, j] = slope
             out["damping"][i, j] = rate * (f0 / eps0)
-    swept = [k for k in GRID_PARAMETERS if k in ax]
-    keep = tuple(slice(None) if k in ax else 0 for k in GRID_PARAMETERS)
-    data = {name: (swept, arr[keep]) for name, arr in out.items()}
-    data["stable"] = (swept, out["growth_rate"][keep] < 0.0)
-    import xarray as xr
-
-    ds = xr.Dataset(data, coords=_coords(vals, ax))
-    ds.attrs.update(_attrs(base, ax))
-    _describe(ds)
-    return ds
+    return vals, out
 
 
 def _coords(vals: Mapping[str, NDArray[Any]], ax: Mapping[str, Any]) -> dict[str, Any]:
@@ -512,12 +552,12 @@ def _attrs(base: Chain, ax: Mapping[str, Any], **extra: Any) -> dict[str, Any]:
 
 
 def _describe(ds: xr.Dataset) -> None:
-    for name in list(ds.variables):
+    for name, var in ds.variables.items():  # Variables, not DataArrays: cheaper
         key = str(name)
         if key in _LONG_NAMES:
-            ds[key].attrs["long_name"] = _LONG_NAMES[key]
+            var.attrs["long_name"] = _LONG_NAMES[key]
         if key in _UNITS:
-            ds[key].attrs["units"] = _UNITS[key]
+            var.attrs["units"] = _UNITS[key]
 
 
 # ---------------------------------------------------------------------------------------
@@ -763,7 +803,7 @@ def check_output_path(path: str | os.PathLike[str], *, label: str = "--out") -> 
     return p
 
 
-def netcdf_engine() -> str:
+def netcdf_engine() -> Literal["h5netcdf", "netcdf4"]:
     """``"h5netcdf"`` when h5py (its HDF5 backend) is installed, else ``"netcdf4"``.
 
     Both write netCDF-4 (HDF5) files that either engine reads back.
@@ -900,7 +940,8 @@ def stability_map(
     physical constants); its own lambda_m and chi_bm are ignored. Pure: no state, no I/O.
     """
     base, muscle = _settings(chain)
-    ds = linear_map({"chi_bm": chi_bm, "lambda_m": lambda_m}, base)
+    vals, out = _linear_arrays(grid_axes({"chi_bm": chi_bm, "lambda_m": lambda_m}), base)
+    growth = out["growth_rate"][0, 0, 0, 0]  # (chi, lambda): the other axes are length 1
     pure_params = {k: v for k, v in muscle.param.values().items() if k != "name"}
     pure_params["chi_bm"] = 0.0
     pure = Muscle(**pure_params)
@@ -918,10 +959,10 @@ def stability_map(
             chi = np.where(lam >= 1.0, -h / (n - h), 1.0)
         neutral.append((lam, np.clip(np.nan_to_num(chi, nan=0.0), 0.0, 1.0)))
     return StabilityMap(
-        lambda_m=ds["lambda_m"].values,
-        chi_bm=ds["chi_bm"].values,
-        growth_rate=ds["growth_rate"].values,
-        stable=ds["stable"].values,
+        lambda_m=vals["lambda_m"],
+        chi_bm=vals["chi_bm"],
+        growth_rate=growth,
+        stable=growth < 0.0,
         neutral=neutral,
         dips=dips,
         critical_chi=crit.chi,
