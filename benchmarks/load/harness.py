@@ -381,6 +381,18 @@ class Answer:
     acknowledged: bool  # the server sent OK for the PATCH-DOC
     content_events: int
     first_event: float | None  # seconds to the first server patch of any kind
+    idle: float | None = None  # seconds to the busy indicator's return to idle, if seen
+
+    @property
+    def answered(self) -> bool:
+        """Content arrived, or the server finished (busy -> idle) with nothing to change."""
+        return self.latency is not None or self.idle is not None
+
+    @property
+    def kind(self) -> str:
+        if self.latency is not None:
+            return "content"
+        return "idle" if self.idle is not None else "none"
 
 
 class BokehSession:
@@ -405,6 +417,7 @@ class BokehSession:
         self._events: asyncio.Queue[tuple[float, list[dict[str, Any]]]] = asyncio.Queue()
         self.closed_by_server = asyncio.Event()
         self.open_seconds: float | None = None
+        self.trace: list[tuple[float, list[dict[str, Any]]]] | None = None  # set [] to record
 
     # -- framing
     @staticmethod
@@ -532,14 +545,19 @@ class BokehSession:
 
         The answer is the last non-cosmetic server patch (text, plot data, ...) of the
         burst that follows the change: collection stops once the server has been quiet
-        for ``settle`` seconds after a content patch, or at ``timeout``.
+        for ``settle`` seconds after a content patch, or at ``timeout``. A change whose
+        result looks the same sends no content; then the answer is Panel's busy
+        indicator (css class ``loader``) going from ``spin`` back to idle.
         """
         self.drain()
+        if self.trace is not None:
+            self.trace.clear()
         sent, msgid = await self.change(model_id, attr, value)
         fut = self._acks[msgid]
         deadline = sent + timeout
         last_content = None
         first_event = None
+        idle = None
         n_content = 0
         while True:
             now = time.perf_counter()
@@ -552,12 +570,21 @@ class BokehSession:
                 if last_content is not None:
                     break
                 continue
+            if self.trace is not None:
+                self.trace.append((t - sent, events))
             if first_event is None:
                 first_event = t - sent
             content = [e for e in events if self.is_content(e)]
             if content:
                 n_content += len(content)
                 last_content = t
+            for e in events:
+                # Idle after the server acknowledged the change: it has processed it.
+                # (No spin need be seen: the indicator may still spin from the last one.)
+                if self.busy_state(e) is False and fut.done():
+                    idle = t - sent
+            if idle is not None and last_content is None:
+                break  # processed, nothing visible changed
         acknowledged = fut.done() and not fut.cancelled() and fut.exception() is None
         self._acks.pop(msgid, None)
         return Answer(
@@ -565,19 +592,34 @@ class BokehSession:
             acknowledged=acknowledged,
             content_events=n_content,
             first_event=first_event,
+            idle=idle,
         )
 
-    async def wait_busy(self, timeout: float = 10.0) -> bool:
-        """Wait for the first server patch after a change (the busy spinner, typically)."""
+    @staticmethod
+    def busy_state(event: dict[str, Any]) -> bool | None:
+        """True/False when the event sets Panel's busy indicator spinning/idle, else None."""
+        if event.get("kind") != "ModelChanged" or event.get("attr") != "css_classes":
+            return None
+        classes = event.get("new") or []
+        if "loader" not in classes:
+            return None
+        return "spin" in classes
+
+    async def wait_busy(self, timeout: float = 10.0) -> tuple[bool, bool]:
+        """Wait for the first server patch after a change (the busy spinner, typically).
+
+        Returns (a patch came, it already held content): (True, False) means the
+        server is working on the change and has not answered yet.
+        """
         deadline = time.perf_counter() + timeout
         while (left := deadline - time.perf_counter()) > 0:
             try:
                 _, events = await asyncio.wait_for(self._events.get(), left)
             except TimeoutError:
-                return False
+                return False, False
             if events:
-                return True
-        return False
+                return True, any(self.is_content(e) for e in events)
+        return False, False
 
     def abort(self) -> None:
         """Drop the TCP connection without a websocket close handshake (a killed tab)."""

@@ -1,0 +1,424 @@
+"""Load and soak benchmarks of the lab image's server (loopback only, bounded).
+
+    .venv/bin/python benchmarks/load/run_load.py all          # ~3-4 minutes
+    .venv/bin/python benchmarks/load/run_load.py concurrent --sessions 20 --duration 30
+    .venv/bin/python benchmarks/load/run_load.py churn --sessions 200 --wave 10
+    .venv/bin/python benchmarks/load/run_load.py disconnect --clients 5
+
+Every scenario starts the Dockerfile's command (deploy/entrypoint.py with the
+image's ENV; port and origin moved to a free loopback port) plus the session-count
+probe (server_probe.py as --setup), drives it with browser-less Bokeh clients
+(harness.BokehSession) and writes benchmarks/results/load_<scenario>.json.
+
+concurrent  N sessions, each moving a random slider to a random on-grid value,
+            waiting for the answer, pausing a random think time, for D seconds.
+            An update is *answered* when the server has sent the content patch(es)
+            that follow it (text, plot data; spinner/style patches do not count);
+            latency = send -> last content patch of that burst, the burst being
+            over after `settle` s of quiet (the settle wait itself is not counted).
+churn       S sessions opened and closed, W at a time, each making one answered
+            update; server RSS before (after a warm-up) and after the server's own
+            cleanup has destroyed them; Bokeh's session count must return to 0.
+disconnect  clients that drop their TCP connection while their update is being
+            computed (after the busy patch, before the answer); the server must
+            stay live, serve a new session and clean the dropped ones up.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import platform
+import sys
+import threading
+import time
+from functools import partial
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import psutil
+from harness import REPO, BokehSession, LabServer, percentile, slider_value
+
+RESULTS = REPO / "benchmarks" / "results"
+MB = 1024 * 1024
+
+
+def _r(x: float | None, nd: int = 3) -> float | None:
+    return None if x is None else round(x, nd)
+
+
+class Sampler:
+    """Server RSS and CPU every `period` s in a thread (psutil), for the peaks."""
+
+    def __init__(self, server: LabServer, period: float = 0.5) -> None:
+        self.server = server
+        self.period = period
+        self.rss: list[tuple[float, int]] = []
+        self.cpu: list[tuple[float, float]] = []
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            try:
+                self.rss.append((time.time(), self.server.rss_bytes()))
+                self.cpu.append((time.time(), self.server.cpu_seconds()))
+            except psutil.Error:
+                pass
+            self._stop.wait(self.period)
+
+    def __enter__(self) -> Sampler:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._stop.set()
+        self._thread.join()
+
+    def cpu_percent(self) -> float | None:
+        if len(self.cpu) < 2:
+            return None
+        (t0, c0), (t1, c1) = self.cpu[0], self.cpu[-1]
+        return 100.0 * (c1 - c0) / (t1 - t0)
+
+    def peak_rss_mb(self) -> float | None:
+        return max(r for _, r in self.rss) / MB if self.rss else None
+
+
+def _environment(server: LabServer) -> dict[str, Any]:
+    return {
+        "python": platform.python_version(),
+        "cpus": psutil.cpu_count(),
+        "load_average_at_start": [round(x, 2) for x in psutil.getloadavg()],
+        "server_command": server.argv[1:],
+        "server_settings": {
+            k: v
+            for k, v in sorted(server.env.items())
+            if k.startswith("PANEL_") and "AUTH" not in k
+        },
+    }
+
+
+async def _one_update(
+    session: BokehSession, rng: np.random.Generator, settle: float, timeout: float
+):
+    slider = session.sliders[int(rng.integers(0, len(session.sliders)))]
+    value = slider_value(slider, rng)
+    answer = await session.set_and_wait(slider.id, "value", value, settle=settle, timeout=timeout)
+    slider.value = value
+    return slider.title, value, answer
+
+
+async def _warm_up(server: LabServer) -> None:
+    s = BokehSession(server.base_url, origin=server.origin)
+    await s.open(timeout=120)
+    await _one_update(s, np.random.default_rng(0), 0.25, 120)
+    await s.close()
+
+
+# ------------------------------------------------------------------------- concurrent
+
+
+async def _concurrent(server, sessions, duration, think, settle, timeout, seed):
+    await _warm_up(server)
+    clients = [BokehSession(server.base_url, origin=server.origin) for _ in range(sessions)]
+    t_open = time.perf_counter()
+    await asyncio.gather(*(c.open(timeout=120) for c in clients))
+    open_wall = time.perf_counter() - t_open
+    records: list[dict[str, Any]] = []
+
+    async def user(i: int, client: BokehSession) -> None:
+        rng = np.random.default_rng(seed + i)
+        end = time.perf_counter() + duration
+        while time.perf_counter() < end:
+            title, value, a = await _one_update(client, rng, settle, timeout)
+            records.append(
+                {
+                    "session": i,
+                    "slider": title,
+                    "value": value,
+                    "latency": a.latency,
+                    "answer": a.kind,
+                    "idle": a.idle,
+                    "acknowledged": a.acknowledged,
+                    "first_event": a.first_event,
+                }
+            )
+            await asyncio.sleep(float(rng.uniform(*think)))
+
+    client_cpu0 = sum(psutil.Process().cpu_times()[:2])
+    t0 = time.perf_counter()
+    with Sampler(server) as sampler:
+        await asyncio.gather(*(user(i, c) for i, c in enumerate(clients)))
+        wall = time.perf_counter() - t0
+    client_cpu = sum(psutil.Process().cpu_times()[:2]) - client_cpu0
+    for c in clients:
+        await c.close()
+    lat = [r["latency"] for r in records if r["latency"] is not None]
+    answered = sum(r["answer"] != "none" for r in records)
+    first = [r["first_event"] for r in records if r["first_event"] is not None]
+    per_session = np.bincount([r["session"] for r in records], minlength=sessions)
+    return {
+        "sessions": sessions,
+        "duration_s": duration,
+        "think_s": list(think),
+        "settle_s": settle,
+        "answer_timeout_s": timeout,
+        "sliders": sorted({r["slider"] for r in records}),
+        "open_all_wall_s": _r(open_wall),
+        "open_s_p50": _r(percentile([c.open_seconds for c in clients], 50)),
+        "open_s_max": _r(max(c.open_seconds for c in clients)),
+        "updates_sent": len(records),
+        "updates_answered": answered,
+        "answered_with_content": len(lat),
+        "answered_unchanged_busy_to_idle": sum(r["answer"] == "idle" for r in records),
+        "updates_acknowledged": sum(r["acknowledged"] for r in records),
+        "all_answered": answered == len(records) and len(records) > 0,
+        "updates_per_s": _r(len(records) / wall, 2),
+        "updates_per_session_min": int(per_session.min()),
+        "updates_per_session_max": int(per_session.max()),
+        "latency_s_p50": _r(percentile(lat, 50)),
+        "latency_s_p95": _r(percentile(lat, 95)),
+        "latency_s_p99": _r(percentile(lat, 99)),
+        "latency_s_max": _r(max(lat) if lat else None),
+        "first_patch_s_p50": _r(percentile(first, 50)),
+        "first_patch_s_p95": _r(percentile(first, 95)),
+        "server_cpu_percent": _r(sampler.cpu_percent(), 1),
+        "server_rss_peak_mb": _r(sampler.peak_rss_mb(), 1),
+        "client_cpu_percent": _r(100 * client_cpu / wall, 1),
+        "load_average_at_end": [round(x, 2) for x in psutil.getloadavg()],
+        "unanswered": [r for r in records if r["answer"] == "none"][:20],
+    }
+
+
+# ------------------------------------------------------------------------------ churn
+
+
+async def _churn(server, sessions, wave, settle, cleanup_timeout, seed):
+    rng = np.random.default_rng(seed)
+    # Warm-up: imports, first documents, the allocator's first arenas.
+    await _warm_up(server)
+    for _ in range(2):
+        await _churn_wave(server, wave, rng, settle)
+    warm = await asyncio.to_thread(server.wait_sessions, 0, cleanup_timeout)
+    rss_before = server.rss_bytes()
+    trajectory = [(0, round(rss_before / MB, 1))]
+    done = 0
+    failures = 0
+    t0 = time.perf_counter()
+    with Sampler(server) as sampler:
+        while done < sessions:
+            n = min(wave, sessions - done)
+            failures += await _churn_wave(server, n, rng, settle)
+            done += n
+            trajectory.append((done, round(server.rss_bytes() / MB, 1)))
+        churn_wall = time.perf_counter() - t0
+        peak_count = max(
+            (json.loads(line)["sessions"] for line in server.probe_file.read_text().splitlines()
+             if '"app"' in line),
+            default=None,
+        )  # fmt: skip
+        t_clean = time.perf_counter()
+        after = await asyncio.to_thread(server.wait_sessions, 0, cleanup_timeout)
+        cleanup_wait = time.perf_counter() - t_clean
+    await asyncio.sleep(2)  # let the destroyed documents' last callbacks finish
+    rss_after = server.rss_bytes()
+    growth = (rss_after - rss_before) / MB
+    return {
+        "sessions": sessions,
+        "wave": wave,
+        "failed_sessions": failures,
+        "churn_wall_s": _r(churn_wall, 1),
+        "warm_up_cleaned": warm,
+        "peak_session_count": peak_count,
+        "sessions_after_cleanup": after,
+        "cleaned_up": bool(after and after["sessions"] == 0),
+        "cleanup_wait_s": _r(cleanup_wait, 1),
+        "rss_before_mb": _r(rss_before / MB, 1),
+        "rss_after_mb": _r(rss_after / MB, 1),
+        "rss_peak_mb": _r(sampler.peak_rss_mb(), 1),
+        "rss_growth_mb": _r(growth, 1),
+        "rss_growth_within_50mb": growth <= 50,
+        "rss_by_sessions_done_mb": trajectory,
+    }
+
+
+async def _churn_wave(server, n, rng, settle) -> int:
+    async def one() -> bool:
+        s = BokehSession(server.base_url, origin=server.origin)
+        try:
+            await s.open(timeout=120)
+            _, _, a = await _one_update(s, rng, settle, 60)
+            return a.answered
+        finally:
+            await s.close()
+
+    results = await asyncio.gather(*(one() for _ in range(n)), return_exceptions=True)
+    return sum(1 for r in results if r is not True)
+
+
+# ------------------------------------------------------------------------- disconnect
+
+
+async def _disconnect(server, clients, cleanup_timeout, seed):
+    rng = np.random.default_rng(seed)
+    await _warm_up(server)
+    dropped = []
+    for _ in range(clients):
+        s = BokehSession(server.base_url, origin=server.origin)
+        await s.open(timeout=120)
+        slider = s.sliders[int(rng.integers(0, len(s.sliders)))]
+        s.drain()
+        sent, _ = await s.change(slider.id, "value", slider_value(slider, rng))
+        busy, answered = await s.wait_busy(timeout=30)
+        s.abort()
+        dropped.append(
+            {
+                "dropped_after_s": _r(time.perf_counter() - sent),
+                "busy_seen": busy,
+                "answer_already_in": answered,
+            }
+        )
+    t_drop = time.perf_counter()
+    live = []
+    for _ in range(5):
+        t = time.perf_counter()
+        code = server.liveness(timeout=10)
+        live.append({"status": code, "seconds": _r(time.perf_counter() - t)})
+        await asyncio.sleep(0.2)
+    fresh = BokehSession(server.base_url, origin=server.origin)
+    await fresh.open(timeout=120)
+    _, _, answer = await _one_update(fresh, rng, 0.25, 60)
+    await fresh.close()
+    after = await asyncio.to_thread(server.wait_sessions, 0, cleanup_timeout)
+    cleanup_s = time.perf_counter() - t_drop
+    cpu0, t0 = server.cpu_seconds(), time.perf_counter()
+    await asyncio.sleep(3)
+    idle_cpu = 100 * (server.cpu_seconds() - cpu0) / (time.perf_counter() - t0)
+    log = server.log()
+    return {
+        "clients_dropped": clients,
+        "drops": dropped,
+        "dropped_while_busy": sum(d["busy_seen"] and not d["answer_already_in"] for d in dropped),
+        "liveness_after_drop": live,
+        "live": all(x["status"] == 200 for x in live),
+        "new_session_answered": answer.answered,
+        "new_session_latency_s": _r(answer.latency),
+        "sessions_after_cleanup": after,
+        "cleaned_up": bool(after and after["sessions"] == 0),
+        "drop_to_cleanup_s": _r(cleanup_s, 1),
+        "server_cpu_percent_idle_after": _r(idle_cpu, 1),
+        "server_log_tracebacks": log.count("Traceback"),
+        "server_log_error_lines": sum(
+            1 for line in log.splitlines() if " ERROR" in line or "ERROR:" in line
+        ),
+        "server_alive": server.proc.poll() is None,
+    }
+
+
+# ------------------------------------------------------------------------------- main
+
+
+def _run(name: str, coro_factory, env: dict[str, str], out: Path | None) -> dict[str, Any]:
+    server = LabServer(env=env, probe=True)
+    with server:
+        meta = _environment(server)
+        t0 = time.time()
+        result = asyncio.run(coro_factory(server))
+    result["server_exit_code"] = server.proc.returncode
+    doc = {
+        "benchmark": f"load_{name}",
+        "command": " ".join([Path(sys.executable).name, *sys.argv]),
+        "started": time.strftime("%Y-%m-%dT%H:%M:%S", time.localtime(t0)),
+        "environment": meta,
+        "result": result,
+    }
+    server.cleanup()
+    if out is not None:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(doc, indent=1) + "\n")
+    return doc
+
+
+def _print(doc: dict[str, Any]) -> None:
+    print(f"\n== {doc['benchmark']}  ({doc['command']})")
+    for k, v in doc["result"].items():
+        if isinstance(v, list) and len(v) > 6:
+            v = f"[{len(v)} items]"
+        print(f"  {k:32s} {v}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    p.add_argument("scenario", choices=["concurrent", "churn", "disconnect", "all"])
+    p.add_argument("--sessions", type=int, default=None)
+    p.add_argument("--duration", type=float, default=30.0)
+    p.add_argument("--think", type=float, nargs=2, default=(0.2, 1.0), metavar=("MIN", "MAX"))
+    p.add_argument("--settle", type=float, default=0.25)
+    p.add_argument("--timeout", type=float, default=30.0, help="seconds an answer may take")
+    p.add_argument("--wave", type=int, default=10)
+    p.add_argument("--clients", type=int, default=5)
+    p.add_argument("--cleanup-timeout", type=float, default=90.0)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--env",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="server setting, as docker run -e (e.g. PANEL_NUM_THREADS=)",
+    )
+    p.add_argument("--tag", default="", help="suffix of the result file name")
+    p.add_argument("--no-save", action="store_true")
+    a = p.parse_args(argv)
+    for kv in a.env:
+        if "=" not in kv:
+            p.error(f"--env {kv!r}: expected NAME=VALUE")
+    env = dict(kv.split("=", 1) for kv in a.env)
+    tag = f"_{a.tag}" if a.tag else ""
+
+    def out(name: str) -> Path | None:
+        return None if a.no_save else RESULTS / f"load_{name}{tag}.json"
+
+    ok = True
+    todo = ["concurrent", "churn", "disconnect"] if a.scenario == "all" else [a.scenario]
+    for name in todo:
+        if name == "concurrent":
+            scenario = partial(
+                _concurrent,
+                sessions=a.sessions or 20,
+                duration=a.duration,
+                think=tuple(a.think),
+                settle=a.settle,
+                timeout=a.timeout,
+                seed=a.seed,
+            )
+            doc = _run(name, scenario, env, out(name))
+            ok &= doc["result"]["all_answered"]
+        elif name == "churn":
+            scenario = partial(
+                _churn,
+                sessions=a.sessions or 200,
+                wave=a.wave,
+                settle=a.settle,
+                cleanup_timeout=a.cleanup_timeout,
+                seed=a.seed,
+            )
+            doc = _run(name, scenario, env, out(name))
+            r = doc["result"]
+            ok &= r["cleaned_up"] and r["rss_growth_within_50mb"] and r["failed_sessions"] == 0
+        else:
+            scenario = partial(
+                _disconnect, clients=a.clients, cleanup_timeout=a.cleanup_timeout, seed=a.seed
+            )
+            doc = _run(name, scenario, env, out(name))
+            r = doc["result"]
+            ok &= r["live"] and r["new_session_answered"] and r["cleaned_up"] and r["server_alive"]
+        _print(doc)
+    print("\nall bars met" if ok else "\nSOME BARS NOT MET (see above)")
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
