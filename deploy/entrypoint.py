@@ -28,6 +28,9 @@ PANEL_BASIC_AUTH               empty: no login. An absolute path: a JSON file ma
 PANEL_COOKIE_SECRET            required with PANEL_BASIC_AUTH, at least 32 characters;
                                signs the login cookie
 PANEL_OAUTH_EXPIRY             days a login cookie stays valid (default 1; read by Panel)
+BOKEH_SECRET_KEY               signs the session tokens (``--session-ids signed``), so
+                               that their expiry cannot be forged; at least 32
+                               characters. Unset: a random key per container start
 
 Arguments after the script name are appended to ``panel serve`` (e.g. ``--admin``),
 except development flags, which are refused. ``--print-command`` as the first
@@ -45,6 +48,7 @@ from __future__ import annotations
 import json
 import os
 import re
+import secrets
 import sys
 import tempfile
 from collections.abc import Mapping, Sequence
@@ -226,6 +230,12 @@ def parse_settings(env: Mapping[str, str]) -> Settings:
         days = -1.0
     if not days > 0:
         raise ConfigError(f"PANEL_OAUTH_EXPIRY={expiry!r}: must be a positive number of days")
+    key = env.get("BOKEH_SECRET_KEY", "")
+    if key and len(key) < MIN_COOKIE_SECRET:
+        raise ConfigError(
+            f"BOKEH_SECRET_KEY must be at least {MIN_COOKIE_SECRET} characters (or unset, "
+            "for a random key per start)"
+        )
     auth, auth_is_file = _basic_auth(env)
     return Settings(
         port=_int(env, "PANEL_PORT", 1, 65535),
@@ -273,6 +283,7 @@ def build_command(
         "--unused-session-lifetime", str(settings.unused_session_lifetime),
         "--check-unused-sessions", str(settings.check_unused_sessions),
         "--keep-alive", str(settings.keep_alive),
+        "--session-ids", "signed",
         "--log-level", settings.log_level,
     ]  # fmt: skip
     for host in settings.origins:
@@ -295,6 +306,9 @@ def child_environment(env: Mapping[str, str]) -> dict[str, str]:
     """The server's environment: the caller's, minus the variables turned into flags."""
     child = {k: v for k, v in env.items() if k not in CONSUMED}
     child.setdefault("PANEL_OAUTH_EXPIRY", DEFAULTS["PANEL_OAUTH_EXPIRY"])
+    if not child.get("BOKEH_SECRET_KEY"):
+        # Generated before the exec, so every worker of --num-procs shares it.
+        child["BOKEH_SECRET_KEY"] = secrets.token_urlsafe(32)
     return child
 
 

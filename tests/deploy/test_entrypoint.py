@@ -31,6 +31,7 @@ def test_defaults_build_the_documented_command(entrypoint):
     assert _flag(cmd, "--session-token-expiration") == ["300"]
     assert _flag(cmd, "--unused-session-lifetime") == ["30000"]
     assert "--liveness" in cmd and "--use-xheaders" not in cmd and "--prefix" not in cmd
+    assert _flag(cmd, "--session-ids") == ["signed"]
 
 
 def test_every_setting_reaches_its_flag(entrypoint):
@@ -83,6 +84,7 @@ def test_every_setting_reaches_its_flag(entrypoint):
         ({"PANEL_LOG_LEVEL": "loud"}, ["PANEL_LOG_LEVEL"]),
         ({"PANEL_PREFIX": "/a b"}, ["PANEL_PREFIX"]),
         ({"PANEL_OAUTH_EXPIRY": "0"}, ["PANEL_OAUTH_EXPIRY"]),
+        ({"BOKEH_SECRET_KEY": "short"}, ["BOKEH_SECRET_KEY", "32"]),
         ({"PANEL_BASIC_AUTH": "pw"}, ["PANEL_COOKIE_SECRET", "32"]),
         ({"PANEL_BASIC_AUTH": "pw", "PANEL_COOKIE_SECRET": "short"}, ["PANEL_COOKIE_SECRET"]),
         ({"PANEL_BASIC_AUTH": "/no/such/users.json", "PANEL_COOKIE_SECRET": SECRET}, ["no such"]),
@@ -165,3 +167,11 @@ def test_server_environment_drops_what_became_flags(entrypoint):
     assert "PANEL_BASIC_AUTH" not in child and "PANEL_NUM_THREADS" not in child
     assert child["PANEL_COOKIE_SECRET"] == SECRET  # Panel reads it from the environment
     assert child["HOME"] == "/home/muscle" and child["PANEL_OAUTH_EXPIRY"] == "1"
+
+
+def test_session_tokens_are_signed_with_a_given_or_a_random_key(entrypoint):
+    given = entrypoint.child_environment({"BOKEH_SECRET_KEY": SECRET})
+    assert given["BOKEH_SECRET_KEY"] == SECRET
+    a = entrypoint.child_environment({})["BOKEH_SECRET_KEY"]
+    b = entrypoint.child_environment({})["BOKEH_SECRET_KEY"]
+    assert len(a) >= 32 and a != b

@@ -94,6 +94,65 @@ def test_bad_setting_stops_the_entrypoint_before_the_server(dockerfile):
     assert "PANEL_ALLOW_WEBSOCKET_ORIGIN" in out.stderr and "wildcard" in out.stderr
 
 
+# --------------------------------------------------------------- session tokens
+
+
+async def _ws_first_message(server, token):
+    """Open the app's websocket with ``token``; the first message, or None if closed."""
+    from tornado.httpclient import HTTPRequest
+    from tornado.websocket import websocket_connect
+
+    url = server.base_url.replace("http", "ws", 1) + "/app/ws"
+    ws = await websocket_connect(
+        HTTPRequest(url, headers={"Origin": server.origin}), subprotocols=["bokeh", token]
+    )
+    try:
+        return await asyncio.wait_for(ws.read_message(), 20)
+    finally:
+        ws.close()
+
+
+@pytest.fixture(scope="module")
+def short_token_server():
+    server = LabServer(env={"PANEL_SESSION_TOKEN_EXPIRATION": "3"})
+    with server:
+        yield server
+    server.cleanup()
+
+
+def _page_token(server):
+    r = requests.get(f"{server.base_url}/app", timeout=60)
+    return re.search(r'"token":"([^"]+)"', r.text)[1]
+
+
+def test_fresh_signed_token_opens_the_session(short_token_server):
+    msg = _run(_ws_first_message(short_token_server, _page_token(short_token_server)))
+    assert msg is not None and '"ACK"' in msg
+
+
+def test_expired_token_is_refused(short_token_server):
+    token = _page_token(short_token_server)
+    import time
+
+    time.sleep(4)  # PANEL_SESSION_TOKEN_EXPIRATION=3
+    assert _run(_ws_first_message(short_token_server, token)) is None
+    assert "Token is expired" in short_token_server.log()
+
+
+def test_forged_unsigned_token_is_refused(short_token_server):
+    from bokeh.util.token import generate_jwt_token, generate_session_id
+
+    forged = generate_jwt_token(generate_session_id(), secret_key=None, signed=False)
+    assert _run(_ws_first_message(short_token_server, forged)) is None
+    assert "invalid signature" in short_token_server.log()
+
+
+def test_secret_key_is_not_on_the_command_line(short_token_server):
+    proc = psutil.Process(short_token_server.proc.pid)
+    key = proc.environ()["BOKEH_SECRET_KEY"]
+    assert len(key) >= 32 and key not in " ".join(proc.cmdline())
+
+
 # ------------------------------------------------------------ basic authentication
 
 
