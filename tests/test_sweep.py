@@ -343,7 +343,9 @@ SMALL = {"segments": 5, "t_end": 4.0, "frames": 41}
 
 
 def test_ensemble_reproduces_fig3_locally():
-    ds = ensemble_map({"lambda_m": [0.85, 1.15, 1.45]}, 2, Chain(**SMALL), workers=1)
+    ds = ensemble_map({"lambda_m": [0.85, 1.15, 1.45]}, 2, Chain(**SMALL))
+    # six simulations: not worth starting processes, so the default runs them here
+    assert ds.attrs["executor"] == "local:serial"
     assert ds.attrs["complete"] == 1 and ds.attrs["interrupted"] == 0
     assert bool(ds["done"].all()) and (ds["success"] == 1).all()
     split = ds["split"].values
@@ -509,3 +511,20 @@ def test_ctrl_c_stops_the_sweep_and_keeps_the_points_done(tmp_path):
     lam = float(ds["lambda_m"][i])
     res = simulate(Chain(lambda_m=lam, seed=int(ds["seed"][k]), **SMALL))
     assert float(ds["spread_final"][i, k]) == res.spread[-1]
+
+
+@pytest.mark.parametrize("engine", ["h5netcdf", "netcdf4"])
+def test_netcdf_with_either_engine(engine, tmp_path, monkeypatch):
+    """h5netcdf (needs h5py) is the engine; netCDF4 is the fallback without h5py."""
+    import importlib.util
+
+    import muscle_core.sweep as sw
+
+    if engine == "h5netcdf" and importlib.util.find_spec("h5py") is None:
+        pytest.skip("h5py is not installed: h5netcdf cannot write")
+    monkeypatch.setattr(sw, "netcdf_engine", lambda: engine)
+    ds = ensemble_map({"lambda_m": [0.85, 1.15]}, 1, Chain(**SMALL), workers=1)
+    back = load(save(ds, tmp_path / "e.nc"))
+    for v in (*ENSEMBLE_VARIABLES, "done", "growth_rate", "stable", "split_fraction"):
+        np.testing.assert_array_equal(back[v].values, ds[v].values, err_msg=v)
+    assert back["done"].dtype == bool and back.attrs["complete"] == 1

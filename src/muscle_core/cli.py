@@ -242,7 +242,8 @@ def _add_sweep_options(s: argparse.ArgumentParser) -> None:
     g.add_argument(
         "--workers",
         default=None,
-        help="local worker processes for ensembles (default: one per CPU; 1 = in process)",
+        help="local worker processes for ensembles (default: one per CPU, or in process below "
+        "128 simulations; 1 = in process)",
     )
     g.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
 

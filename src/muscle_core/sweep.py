@@ -62,6 +62,7 @@ __all__ = [
     "GRID_PARAMETERS",
     "MAX_LINEAR_POINTS",
     "MAX_SIMULATIONS",
+    "POOL_MIN_SIMULATIONS",
     "StabilityMap",
     "ensemble_map",
     "grid_axes",
@@ -97,6 +98,8 @@ _ALIASES = {"n": "segments", "lambda": "lambda_m", "chi": "chi_bm", "kappa": "ka
 MAX_LINEAR_POINTS = 20_000_000
 #: largest ensemble (grid points x seeds)
 MAX_SIMULATIONS = 1_000_000
+#: smallest ensemble that the default local run spreads over worker processes
+POOL_MIN_SIMULATIONS = 128
 #: largest count in a START:STOP:COUNT axis
 MAX_AXIS_COUNT = 10_000_000
 #: block of grid points the closed form works on at a time (keeps temporaries in cache)
@@ -612,8 +615,13 @@ def _point_params(
     return muscle, chain
 
 
-def _local_workers(workers: int | None, tasks: int) -> int:
+def _local_workers(workers: int | None, tasks: int, sims: int) -> int:
+    """Worker processes for a local ensemble: ``workers`` if given, else one per CPU,
+    but serial below POOL_MIN_SIMULATIONS, where starting processes costs more than it
+    saves (benchmarks/sweep_bench.py: about 2.5 s to start two, 45 ms per simulation)."""
     if workers is None:
+        if sims < POOL_MIN_SIMULATIONS:
+            return 1
         try:
             workers = len(os.sched_getaffinity(0))
         except AttributeError:  # not on Linux
@@ -643,7 +651,14 @@ def _run_serial(jobs: Sequence[Job]) -> Iterator[tuple[int, dict[str, list[float
 def _run_pool(jobs: Sequence[Job], workers: int) -> Iterator[tuple[int, dict[str, list[float]]]]:
     import multiprocessing as mp
 
-    pool = mp.get_context("spawn").Pool(workers, initializer=_ignore_sigint)
+    # forkserver: workers fork from one clean process that has imported muscle_core
+    # once (measured: half spawn's start-up); never a plain fork of a threaded parent
+    if "forkserver" in mp.get_all_start_methods():
+        fs = mp.get_context("forkserver")
+        fs.set_forkserver_preload(["muscle_core.sweep"])
+        pool = fs.Pool(workers, initializer=_ignore_sigint)
+    else:
+        pool = mp.get_context("spawn").Pool(workers, initializer=_ignore_sigint)
     try:
         yield from pool.imap_unordered(_indexed, jobs, chunksize=1)
         pool.close()
@@ -696,8 +711,8 @@ def ensemble_map(
     method, rtol : passed to :func:`muscle_core.chain.simulate`.
     scheduler : address of a running Dask scheduler (``"tcp://host:8786"``); its workers
         need ``muscle_core`` importable. None: local.
-    workers : local worker processes (default: the CPUs this process may use); 1 runs
-        in this process.
+    workers : local worker processes; 1 runs in this process. Default: one per CPU this
+        process may use, or in this process below POOL_MIN_SIMULATIONS simulations.
     progress : show a tqdm bar on stderr.
 
     The Dataset holds the linear map's variables over the grid and the
@@ -731,7 +746,7 @@ def ensemble_map(
     ]
     res = {k: np.full((points, len(seed_list)), np.nan) for k in ENSEMBLE_VARIABLES}
     done = np.zeros((points, len(seed_list)), dtype=bool)
-    n_workers = _local_workers(workers, len(jobs))
+    n_workers = _local_workers(workers, len(jobs), sims)
     if scheduler:
         runner = _run_dask(jobs, scheduler)
         where = scheduler
