@@ -1,0 +1,370 @@
+"""``muscle-core reproduce --out DIR``: every figure of the paper, and the numbers behind it.
+
+Writes ``fig1a.png``, ``fig1b.png``, ``fig3.png``, ``fig5a.png``, ``fig5b.png``,
+``fig6.png``, ``fig7.png``, ``spectrum.png`` and ``summary.json`` into DIR. The plots are
+the HoloViews objects of :mod:`muscle_core.figures`, exported offline with HoloViews'
+matplotlib backend (Agg, no display needed). Settings are the paper's (its Section 2.1
+and Stabilization): N = 17 segments, the perturbation of DESIGN.md (a = 0.01 l_s,
+seed 0), the default run length, lambda_M in {0.85, 1.15, 1.45}, chi_BM = 0.0015 for
+Figs. 5a and 6. Fig. 7 sweeps chi_BM at lambda_M = 1.15 across the critical value.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+import time
+from collections.abc import Callable, Iterable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .chain import Chain, SimulationResult, simulate
+from .muscle import Muscle
+from .stability import (
+    damped_spectrum,
+    measured_growth_rate,
+    report,
+    undamped_spectrum,
+    verdict,
+)
+
+__all__ = ["FIG5B_CHIS", "FIG7_CHIS", "FILES", "PAPER_LAMBDAS", "STABILISED_CHI", "reproduce"]
+
+#: the three whole-muscle stretches of Figs. 3 and 6
+PAPER_LAMBDAS = (0.85, 1.15, 1.45)
+#: the paper's base-material fraction (Figs. 5a and 6)
+STABILISED_CHI = 0.0015
+#: Fig. 5b: total curves from chi_BM = 0 past the critical value (about 8.3e-4 for sfu)
+FIG5B_CHIS = (0.0, 2.5e-4, 5e-4, 7.5e-4, 1e-3, 1.5e-3)
+#: Fig. 7: runs at lambda_M = 1.15. 8.2e-4 lies just below the critical chi_BM, where the
+#: curve still dips on l >= 1 but the dip no longer contains lambda_M = 1.15.
+FIG7_CHIS = (0.0, 5e-4, 8e-4, 8.2e-4, 1e-3, 1.5e-3)
+
+FILES = {
+    "fig1a.png": "Fig. 1a: active and passive force-length curves, ascending/descending limbs",
+    "fig1b.png": "Fig. 1b: total force-length curve (chi_BM = 0) with its dip",
+    "fig3.png": "Fig. 3: stretches against time, Hill only, lambda_M = 0.85, 1.15, 1.45",
+    "fig5a.png": "Fig. 5a: forces of the stabilised model, chi_BM = 0.0015",
+    "fig5b.png": "Fig. 5b: total force-length curve for several chi_BM",
+    "fig6.png": "Fig. 6: as Fig. 3 with chi_BM = 0.0015",
+    "fig7.png": "Fig. 7: lambda_M = 1.15 for several chi_BM",
+    "spectrum.png": "Appendix A: the paper's undamped spectrum against the damped one",
+    "summary.json": "the numbers behind every figure",
+}
+
+_DPI = 120
+
+
+def _fin(x: float | None) -> float | None:
+    """A JSON-safe float (None for NaN, infinity or None)."""
+    if x is None:
+        return None
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def _intervals(ivs: Iterable[tuple[float, float]]) -> list[list[float]]:
+    return [[float(a), float(b)] for a, b in ivs]
+
+
+def _on_or_above_one(ivs: Iterable[tuple[float, float]]) -> list[list[float]]:
+    """The parts of dip intervals on l >= 1: the parts that chi_BM can remove."""
+    return [[max(float(a), 1.0), float(b)] for a, b in ivs if b > 1.0 + 1e-9]
+
+
+def _muscle(chi: float) -> Muscle:
+    return Muscle(chi_bm=chi)
+
+
+def _curve_summary(mu: Muscle) -> dict[str, Any]:
+    dips = mu.dips()
+    widest = mu.dip()
+    lo, _hi = mu.family.domain
+    out: dict[str, Any] = {
+        "chi_bm": mu.chi_bm,
+        "curves": mu.curves,
+        "dips": _intervals(dips),
+        "dip": list(widest) if widest else None,
+        "dips_on_l_ge_1": _on_or_above_one(dips),
+        "has_dip_on_l_ge_1": bool(_on_or_above_one(dips)),
+        "slopes": {f"{lam:g}": float(mu.stiffness(lam)) / mu.f0 for lam in PAPER_LAMBDAS},
+    }
+    if any(abs(a - lo) < 1e-12 for a, _b in dips):
+        out["note"] = (
+            f"a dip starts at the lower edge l = {lo:g} of the {mu.curves} curves' domain: "
+            "an edge artefact of the published active-curve fit (reference/curves.json)"
+        )
+    return out
+
+
+def _critical_summary(mu: Muscle) -> dict[str, Any]:
+    crit = mu.critical_chi()
+    return {
+        "chi_critical": crit.chi,
+        "chi_critical_stretch": crit.stretch,
+        "unremovable_dips": _intervals(crit.unremovable),
+        "removes_every_dip": crit.removes_every_dip,
+    }
+
+
+def _run_summary(res: SimulationResult) -> dict[str, Any]:
+    chain = res.chain
+    rep = report(chain)
+    ver = verdict(res)
+    dips = chain.muscle.dips()
+    final = res.stretch_final
+    return {
+        "lambda_m": chain.lambda_m,
+        "chi_bm": chain.muscle.chi_bm,
+        "slope_at_lambda_m": rep.slope,
+        "lambda_m_in_dip": any(a < chain.lambda_m < b for a, b in dips),
+        "stable_predicted": rep.stable,
+        "growth_rate_predicted": rep.growth_rate_predicted,
+        "growth_rate_undamped": rep.growth_rate_undamped,
+        "growth_rate_measured": _fin(measured_growth_rate(res)),
+        "stable": ver.stable,
+        "split": ver.split,
+        "time_to_split": ver.time_to_split,
+        "prediction_agrees": rep.stable == ver.stable,
+        "spread_initial": float(res.spread[0]),
+        "spread_final": float(res.spread[-1]),
+        "stretch_final": [float(x) for x in final],
+        "stretch_final_range": [float(final.min()), float(final.max())],
+        "solver": res.solver_info(),
+    }
+
+
+def _panel_title(res: SimulationResult, *, by: str) -> str:
+    chain = res.chain
+    ver = verdict(res)
+    if ver.split:
+        state = f"split at t = {ver.time_to_split:.2f} s"
+    else:
+        state = "stable" if ver.stable else "unstable (slow growth)"
+    if by == "lambda":
+        return f"λ_M = {chain.lambda_m:.3g}: {state}"
+    dips = _on_or_above_one(chain.muscle.dips())
+    lam = chain.lambda_m
+    if not dips:
+        where = "no dip"
+    elif any(a < lam < b for a, b in dips):
+        where = f"λ_M in dip {dips[0][0]:.3f}\u2013{dips[0][1]:.3f}"
+    else:
+        where = f"dip {dips[0][0]:.3f}\u2013{dips[0][1]:.3f}, λ_M outside"
+    return f"χ_BM = {chain.muscle.chi_bm:g}: {state}\n({where})"
+
+
+def _load_matplotlib() -> Any:
+    """The HoloViews matplotlib renderer, without a display and without switching backend."""
+    os.environ.setdefault("MPLBACKEND", "Agg")
+    import holoviews as hv
+    import holoviews.plotting.mpl
+
+    return hv.Store.renderers["matplotlib"].instance(dpi=_DPI, fig="png")
+
+
+def _spectrum_summary(chain: Chain) -> dict[str, Any]:
+    und = undamped_spectrum(chain)
+    dam = damped_spectrum(chain)
+    rep = report(chain)
+    return {
+        "lambda_m": chain.lambda_m,
+        "segments": chain.segments,
+        "eigenvalues_per_spectrum": int(und.size),
+        "max_real_undamped": float(und.real.max()),
+        "max_real_damped": float(dam.real.max()),
+        "slowest_damped": float(dam.real[np.argmin(np.abs(dam.real))]),
+        "fastest_damped": float(dam.real[np.argmax(np.abs(dam.real))]),
+        "stable": rep.stable,
+        "note": (
+            "undamped: the paper's appendix (force-velocity term dropped) with the square "
+            "root restored; damped: with dF/de, whose positive root is the growth rate a run "
+            "shows"
+        ),
+    }
+
+
+def reproduce(out_dir: str | Path, *, progress: bool = True) -> dict[str, Any]:
+    """Write every figure of the paper and ``summary.json`` into ``out_dir``; return the summary.
+
+    ``progress`` shows a tqdm bar on stderr. Raises ValueError if ``out_dir`` cannot be
+    created or written.
+    """
+    from tqdm import tqdm
+
+    start = time.perf_counter()
+    out = Path(out_dir)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".muscle-core-write-test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as exc:
+        raise ValueError(
+            f"--out must be a writable directory; got {str(out_dir)!r} ({exc.strerror})"
+        ) from None
+
+    renderer = _load_matplotlib()
+    import holoviews as hv
+
+    from . import figures as fig
+
+    hill = _muscle(0.0)
+    stabilised = _muscle(STABILISED_CHI)
+    runs: dict[tuple[float, float], SimulationResult] = {}
+
+    def run(chi: float, lam: float) -> SimulationResult:
+        key = (chi, lam)
+        if key not in runs:
+            runs[key] = simulate(Chain(_muscle(chi), lambda_m=lam))
+        return runs[key]
+
+    def save(obj: Any, name: str) -> None:
+        renderer.save(obj, str(out / Path(name).stem), fmt="png")
+
+    summary: dict[str, Any] = {
+        "paper": "On the dynamical stability of skeletal muscle (Almonacid, Nigam, Wakeling)",
+        "muscle": {
+            **{k: v for k, v in hill.param.values().items() if k not in ("name", "chi_bm")},
+            "re_msk": hill.re_msk,
+            "mass_kg": hill.mass,
+        },
+        "settings": {
+            **{
+                k: v
+                for k, v in Chain(hill).param.values().items()
+                if k not in ("name", "muscle", "lambda_m")
+            },
+            "method": "cvode",
+            "lambda_m": list(PAPER_LAMBDAS),
+        },
+    }
+
+    def fig1a() -> None:
+        save(fig.force_length_limbs(hill), "fig1a.png")
+        lam = np.linspace(*hill.family.domain, 20001)
+        active = hill.static_curve(lam).active
+        summary["fig1a"] = {
+            "ascending_limb": [hill.family.domain[0], 1.0],
+            "descending_limb": [1.0, hill.family.domain[1]],
+            "active_peak_stretch": float(lam[np.argmax(active)]),
+            "active_at_1": float(hill.static_curve(np.array([1.0])).active[0]),
+        }
+
+    def fig1b() -> None:
+        save(fig.force_length(hill, lambda_m=1.15), "fig1b.png")
+        summary["fig1b"] = {**_curve_summary(hill), **_critical_summary(hill)}
+
+    def fig5a() -> None:
+        save(fig.force_length(stabilised), "fig5a.png")
+        summary["fig5a"] = {**_curve_summary(stabilised), **_critical_summary(stabilised)}
+
+    def fig5b() -> None:
+        save(fig.total_for_chis(hill, FIG5B_CHIS), "fig5b.png")
+        summary["fig5b"] = {
+            "chi_critical": hill.critical_chi().chi,
+            "curves": [
+                {
+                    "chi_bm": c,
+                    "dips_on_l_ge_1": _on_or_above_one(_muscle(c).dips()),
+                    "has_dip_on_l_ge_1": bool(_on_or_above_one(_muscle(c).dips())),
+                }
+                for c in FIG5B_CHIS
+            ],
+        }
+
+    def panels(name: str, chi: float, title: str) -> None:
+        results = {
+            _panel_title(r, by="lambda"): r for r in (run(chi, lam) for lam in PAPER_LAMBDAS)
+        }
+        save(_titled(fig.stretch_panels(results), title), name)
+        summary[Path(name).stem] = {
+            "chi_bm": chi,
+            "runs": {f"{r.chain.lambda_m:g}": _run_summary(r) for r in results.values()},
+        }
+
+    def fig3() -> None:
+        panels("fig3.png", 0.0, "Fig. 3: Hill only (χ_BM = 0), N = 17")
+
+    def fig6() -> None:
+        panels("fig6.png", STABILISED_CHI, f"Fig. 6: with base material, χ_BM = {STABILISED_CHI}")
+
+    def fig7() -> None:
+        lam = 1.15
+        results = {_panel_title(run(c, lam), by="chi"): run(c, lam) for c in FIG7_CHIS}
+        save(_titled(fig.stretch_panels(results), "Fig. 7: λ_M = 1.15, several χ_BM"), "fig7.png")
+        rows = []
+        for c in FIG7_CHIS:
+            s = _run_summary(run(c, lam))
+            dips = _on_or_above_one(_muscle(c).dips())
+            rows.append({**s, "dips_on_l_ge_1": dips, "has_dip_on_l_ge_1": bool(dips)})
+        no_dip = [r for r in rows if not r["has_dip_on_l_ge_1"]]
+        summary["fig7"] = {
+            "lambda_m": lam,
+            "chi_critical": hill.critical_chi().chi,
+            "runs": rows,
+            "claim": {
+                "paper": "stable whenever chi_BM yields a force-length curve without a dip",
+                "no_dip_implies_stable": all(r["stable"] for r in no_dip),
+                "stable_exactly_when_no_dip": all(
+                    r["stable"] == (not r["has_dip_on_l_ge_1"]) for r in rows
+                ),
+                "stable_exactly_when_lambda_m_outside_dip": all(
+                    r["stable"] == (not r["lambda_m_in_dip"]) for r in rows
+                ),
+                "stable_exactly_when_slope_positive": all(
+                    r["stable"] == (r["slope_at_lambda_m"] > 0) for r in rows
+                ),
+                "note": (
+                    "no dip on l >= 1 guarantees stability at every lambda_M; below the "
+                    "critical chi_BM what decides is whether lambda_M still lies in the "
+                    "shrinking dip, i.e. the sign of dF/dl at lambda_M"
+                ),
+            },
+        }
+
+    def spectrum_fig() -> None:
+        chains = [Chain(hill, lambda_m=lam) for lam in PAPER_LAMBDAS]
+        layout = hv.Layout([fig.spectrum(c) for c in chains]).cols(3)
+        layout = layout.opts(sublabel_format="", fig_inches=(18, None), backend="matplotlib")
+        save(
+            _titled(layout, "Eigenvalues of the linearised chain (χ_BM = 0, N = 17)"),
+            "spectrum.png",
+        )
+        summary["spectrum"] = {f"{c.lambda_m:g}": _spectrum_summary(c) for c in chains}
+
+    tasks: list[tuple[str, Callable[[], None]]] = [
+        ("fig1a", fig1a),
+        ("fig1b", fig1b),
+        ("fig5a", fig5a),
+        ("fig5b", fig5b),
+        ("fig3", fig3),
+        ("fig6", fig6),
+        ("fig7", fig7),
+        ("spectrum", spectrum_fig),
+    ]
+    with tqdm(
+        total=len(tasks) + 1, desc="reproduce", unit="fig", file=sys.stderr, disable=not progress
+    ) as bar:
+        for name, task in tasks:
+            bar.set_postfix_str(name)
+            task()
+            bar.update()
+        bar.set_postfix_str("summary.json")
+        summary["files"] = FILES
+        summary["out_dir"] = str(out.resolve())
+        summary["wall_seconds"] = time.perf_counter() - start
+        (out / "summary.json").write_text(
+            json.dumps(summary, indent=1, allow_nan=False, default=_fin) + "\n"
+        )
+        bar.update()
+    return summary
+
+
+def _titled(layout: Any, title: str) -> Any:
+    """A layout with an overall title in the exported PNG."""
+    return layout.opts(title=title, backend="matplotlib")
