@@ -249,7 +249,7 @@ def force_length(muscle: Muscle, lambda_m: float | None = None) -> hv.Overlay:
             ([crit.stretch], [y_crit]),
             STRETCH,
             FORCE,
-            label=f"χ_crit binds at λ = {crit.stretch:.3f}",
+            label=f"χ_crit = {_fmt(crit.chi)} binds at λ = {crit.stretch:.3f}",
         )
         layers.append(
             _style(
