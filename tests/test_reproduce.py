@@ -7,6 +7,7 @@ positive_derivative), and its dips against a brute-force sign scan of that slope
 
 from __future__ import annotations
 
+import itertools
 import json
 import os
 import subprocess
@@ -69,7 +70,7 @@ def test_writes_every_file_with_a_progress_bar(run):
     assert proc.returncode == 0, proc.stderr[-2000:]
     names = {p.name for p in out.iterdir()}
     assert {f"{n}.png" for n in PNGS} | {"summary.json"} <= names
-    assert "reproduce" in proc.stderr and "9/9" in proc.stderr  # tqdm on stderr
+    assert "reproduce" in proc.stderr and "10/10" in proc.stderr  # tqdm on stderr
     assert "Traceback" not in proc.stderr and "WARNING" not in proc.stderr
 
 
@@ -179,3 +180,12 @@ def test_bad_out_dir_is_a_one_line_refusal(tmp_path):
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and "--out must be a writable directory" in lines[0]
+
+
+def test_claim1_first_order_convergence(summary):
+    """Claim 1 says first order: successive differences halve as N doubles."""
+    c1 = summary["claim1"]
+    assert c1["segments"] == [16, 32, 64, 128, 256, 512, 1024]
+    d = c1["differences_m"]
+    assert all(b < a for a, b in itertools.pairwise(d))
+    assert all(0.8 < p < 1.25 for p in c1["orders"]), c1["orders"]

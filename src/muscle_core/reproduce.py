@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from .chain import Chain, SimulationResult, simulate
+from .continuum import convergence_study
 from .muscle import Muscle
 from .stability import (
     damped_spectrum,
@@ -337,6 +338,18 @@ def reproduce(out_dir: str | Path, *, progress: bool = True) -> dict[str, Any]:
         )
         summary["spectrum"] = {f"{c.lambda_m:g}": _spectrum_summary(c) for c in chains}
 
+    def claim1() -> None:
+        # Claim 1 has no figure in the paper; its number is the measured order
+        study = convergence_study(hill)
+        summary["claim1"] = {
+            "what": "moving-end chain, end load lowered 10 % over 0.5 s, u_N at t = 1 s",
+            "segments": study.segments,
+            "end_displacement_m": study.end_displacement,
+            "differences_m": study.differences,
+            "orders": study.orders,
+            "order": study.order,
+        }
+
     tasks: list[tuple[str, Callable[[], None]]] = [
         ("fig1a", fig1a),
         ("fig1b", fig1b),
@@ -346,6 +359,7 @@ def reproduce(out_dir: str | Path, *, progress: bool = True) -> dict[str, Any]:
         ("fig6", fig6),
         ("fig7", fig7),
         ("spectrum", spectrum_fig),
+        ("claim1", claim1),
     ]
     with tqdm(
         total=len(tasks) + 1, desc="reproduce", unit="fig", file=sys.stderr, disable=not progress
