@@ -93,3 +93,9 @@ def test_console_script_is_installed():
     exe = Path(sys.executable).parent / "muscle-core"
     p = subprocess.run([str(exe), "--version"], capture_output=True, text=True)
     assert p.returncode == 0 and "muscle-core" in p.stdout
+
+
+def test_reproduce_refuses_model_options_it_would_ignore(tmp_path):
+    p = run("reproduce", "--out", str(tmp_path), "--chi-bm", "0.001")
+    assert p.returncode == 2 and "--chi-bm" in p.stderr
+    assert not any(tmp_path.iterdir())

@@ -296,6 +296,13 @@ def main(argv: Sequence[str] | None = None) -> int:
                 f"--segments must be a whole number in [3, {MAX_SEGMENTS}] for simulate; "
                 f"got {chain.segments}"
             )
+        if args.command == "reproduce":
+            given = [opt for opt, (_, name) in MODEL_OPTIONS.items() if getattr(args, name)]
+            if given:
+                raise ValueError(
+                    f"{given[0]} has no effect on reproduce, which always uses the paper's "
+                    "settings; leave the model options out"
+                )
         if getattr(args, "rtol", None) is not None and not (0 < args.rtol < 1):
             raise ValueError(f"--rtol must be a number in (0, 1); got {args.rtol:g}")
     except ValueError as exc:
