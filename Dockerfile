@@ -30,6 +30,8 @@ WORKDIR /srv/muscle-core
 COPY app/ app/
 COPY deploy/ deploy/
 
+# A session whose tab is closed is destroyed 10-12 s later (lifetime + sweep): the
+# server's memory tracks the sessions alive at once (benchmarks/load, churn).
 ENV PATH=/opt/venv/bin:$PATH \
     PYTHONUNBUFFERED=1 \
     PYTHONDONTWRITEBYTECODE=1 \
@@ -40,8 +42,8 @@ ENV PATH=/opt/venv/bin:$PATH \
     PANEL_ALLOW_WEBSOCKET_ORIGIN=localhost:5006 \
     PANEL_NUM_PROCS=1 \
     PANEL_NUM_THREADS=4 \
-    PANEL_UNUSED_SESSION_LIFETIME=30000 \
-    PANEL_CHECK_UNUSED_SESSIONS=10000 \
+    PANEL_UNUSED_SESSION_LIFETIME=10000 \
+    PANEL_CHECK_UNUSED_SESSIONS=2000 \
     PANEL_KEEP_ALIVE=37000 \
     PANEL_PREFIX= \
     PANEL_USE_XHEADERS=false \
@@ -53,6 +55,7 @@ ENV PATH=/opt/venv/bin:$PATH \
 ENV PANEL_SESSION_TOKEN_EXPIRATION=300
 # Authentication is off unless the container is started with PANEL_BASIC_AUTH and
 # PANEL_COOKIE_SECRET (docker run -e / --env-file); they are never baked in here.
+# Session tokens are signed with BOKEH_SECRET_KEY if given, else a random key per start.
 
 USER 10001:10001
 EXPOSE 5006

@@ -16,8 +16,8 @@ PANEL_NUM_PROCS                worker processes (default 1; 0 = one per core)
 PANEL_NUM_THREADS              threads per process that run callbacks (default 4;
                                0 = Python's default pool size; empty = no pool)
 PANEL_SESSION_TOKEN_EXPIRATION seconds a new session token may be used (default 300)
-PANEL_UNUSED_SESSION_LIFETIME  ms a session without connections is kept (default 30000)
-PANEL_CHECK_UNUSED_SESSIONS    ms between sweeps for unused sessions (default 10000)
+PANEL_UNUSED_SESSION_LIFETIME  ms a session without connections is kept (default 10000)
+PANEL_CHECK_UNUSED_SESSIONS    ms between sweeps for unused sessions (default 2000)
 PANEL_KEEP_ALIVE               ms between websocket pings (default 37000)
 PANEL_PREFIX                   URL prefix when served under a sub-path (default none)
 PANEL_USE_XHEADERS             trust X-Forwarded-* headers from a proxy (default false)
@@ -64,8 +64,8 @@ DEFAULTS: dict[str, str] = {
     "PANEL_NUM_PROCS": "1",
     "PANEL_NUM_THREADS": "4",
     "PANEL_SESSION_TOKEN_EXPIRATION": "300",
-    "PANEL_UNUSED_SESSION_LIFETIME": "30000",
-    "PANEL_CHECK_UNUSED_SESSIONS": "10000",
+    "PANEL_UNUSED_SESSION_LIFETIME": "10000",
+    "PANEL_CHECK_UNUSED_SESSIONS": "2000",
     "PANEL_KEEP_ALIVE": "37000",
     "PANEL_PREFIX": "",
     "PANEL_USE_XHEADERS": "false",

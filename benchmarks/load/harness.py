@@ -547,7 +547,9 @@ class BokehSession:
         burst that follows the change: collection stops once the server has been quiet
         for ``settle`` seconds after a content patch, or at ``timeout``. A change whose
         result looks the same sends no content; then the answer is Panel's busy
-        indicator (css class ``loader``) going from ``spin`` back to idle.
+        indicator (css class ``loader``) going from ``spin`` back to idle after the
+        server acknowledged the change. That indicator follows ``panel.state.busy``,
+        which is server-wide: it goes idle only when no session is computing.
         """
         self.drain()
         if self.trace is not None:

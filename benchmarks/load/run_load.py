@@ -87,8 +87,21 @@ class Sampler:
         return max(r for _, r in self.rss) / MB if self.rss else None
 
 
+def _git(*args: str) -> str | None:
+    import subprocess
+
+    try:
+        out = subprocess.run(["git", *args], cwd=REPO, capture_output=True, text=True, timeout=10)
+    except OSError:
+        return None
+    return out.stdout.strip() or None
+
+
 def _environment(server: LabServer) -> dict[str, Any]:
     return {
+        "commit": _git("rev-parse", "--short", "HEAD"),
+        "app_commit": _git("log", "-1", "--format=%h %s", "--", "app"),
+        "app_dirty": bool(_git("status", "--porcelain", "--", "app")),
         "python": platform.python_version(),
         "cpus": psutil.cpu_count(),
         "load_average_at_start": [round(x, 2) for x in psutil.getloadavg()],
@@ -158,7 +171,8 @@ async def _concurrent(server, sessions, duration, think, settle, timeout, seed):
         await c.close()
     lat = [r["latency"] for r in records if r["latency"] is not None]
     answered = sum(r["answer"] != "none" for r in records)
-    first = [r["first_event"] for r in records if r["first_event"] is not None]
+    first = [r["first_event"] for r in records if r["answer"] == "content"]
+    idle = [r["idle"] for r in records if r["answer"] == "idle"]
     per_session = np.bincount([r["session"] for r in records], minlength=sessions)
     return {
         "sessions": sessions,
@@ -185,6 +199,11 @@ async def _concurrent(server, sessions, duration, think, settle, timeout, seed):
         "latency_s_max": _r(max(lat) if lat else None),
         "first_patch_s_p50": _r(percentile(first, 50)),
         "first_patch_s_p95": _r(percentile(first, 95)),
+        # Unchanged result: no content to send; answered when Panel's busy indicator
+        # returned to idle. That indicator is server-wide (panel.state.busy), so this
+        # is the wait for the whole server to be idle, not this update's latency.
+        "unchanged_wait_for_server_idle_s_p50": _r(percentile(idle, 50)),
+        "unchanged_wait_for_server_idle_s_p95": _r(percentile(idle, 95)),
         "server_cpu_percent": _r(sampler.cpu_percent(), 1),
         "server_rss_peak_mb": _r(sampler.peak_rss_mb(), 1),
         "client_cpu_percent": _r(100 * client_cpu / wall, 1),

@@ -90,7 +90,7 @@ def test_printed_command_has_the_required_flags_and_no_dev_flags(dockerfile):
     joined = " ".join(cmd)
     for flag in ("--address 0.0.0.0", "--port 5006", "--liveness", "--num-procs 1",
                  "--num-threads 4", "--session-token-expiration 300",
-                 "--unused-session-lifetime 30000", "--check-unused-sessions 10000",
+                 "--unused-session-lifetime 10000", "--check-unused-sessions 2000",
                  "--allow-websocket-origin localhost:5006", "--session-ids signed"):  # fmt: skip
         assert flag in joined, flag
     for dev in ("--dev", "--autoreload", "--show"):

@@ -29,7 +29,7 @@ def test_defaults_build_the_documented_command(entrypoint):
     assert _flag(cmd, "--allow-websocket-origin") == ["localhost:5006"]
     assert _flag(cmd, "--num-procs") == ["1"] and _flag(cmd, "--num-threads") == ["4"]
     assert _flag(cmd, "--session-token-expiration") == ["300"]
-    assert _flag(cmd, "--unused-session-lifetime") == ["30000"]
+    assert _flag(cmd, "--unused-session-lifetime") == ["10000"]
     assert "--liveness" in cmd and "--use-xheaders" not in cmd and "--prefix" not in cmd
     assert _flag(cmd, "--session-ids") == ["signed"]
 
