@@ -468,12 +468,18 @@ def test_cli_ensemble_on_dask_cluster(dask_cluster, tmp_path):
     assert s["executor"] == dask_cluster
 
 
-def test_ctrl_c_stops_the_sweep_and_keeps_the_points_done(tmp_path):
-    """SIGINT to a running ``muscle-core sweep`` (local process pool) leaves a partial file."""
+@pytest.mark.parametrize("where", ["local process pool", "dask cluster"])
+def test_ctrl_c_stops_the_sweep_and_keeps_the_points_done(where, tmp_path, request):
+    """SIGINT to a running ``muscle-core sweep`` stops it and leaves a partial file."""
+    if where == "dask cluster":
+        address = request.getfixturevalue("dask_cluster")
+        executor = ["--scheduler", address]
+    else:
+        executor = ["--workers", "2"]
     out = tmp_path / "partial.nc"
     cmd = [str(BIN / "muscle-core"), "sweep", "--nonlinear", "--grid", "lambda_m=0.8:1.5:400",
            "--seeds", "2", "--segments", "5", "--t-end", "4", "--frames", "41",
-           "--workers", "2", "--out", str(out), "--json"]  # fmt: skip
+           *executor, "--out", str(out), "--json"]  # fmt: skip
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     seen = bytearray()
 
@@ -488,7 +494,7 @@ def test_ctrl_c_stops_the_sweep_and_keeps_the_points_done(tmp_path):
     while time.monotonic() < deadline and done_so_far < 20 and proc.poll() is None:
         counts = re.findall(rb"(\d+)/800 \[", bytes(seen))
         done_so_far = int(counts[-1]) if counts else 0
-        time.sleep(0.1)
+        time.sleep(0.05)
     assert proc.poll() is None, seen.decode(errors="replace")
     proc.send_signal(signal.SIGINT)
     stdout = proc.stdout.read()
@@ -507,10 +513,23 @@ def test_ctrl_c_stops_the_sweep_and_keeps_the_points_done(tmp_path):
     assert np.isnan(ds["spread_final"].values[~done]).all()
     # the linear map is complete and the kept points are the right ones
     assert np.isfinite(ds["growth_rate"]).all()
-    i, k = np.argwhere(done)[0]
+    i, k = np.argwhere(done)[-1]
     lam = float(ds["lambda_m"][i])
     res = simulate(Chain(lambda_m=lam, seed=int(ds["seed"][k]), **SMALL))
     assert float(ds["spread_final"][i, k]) == res.spread[-1]
+    if where == "dask cluster":  # the rest of the work was cancelled on the cluster
+        from distributed import Client
+
+        def ours(dask_scheduler):  # nested: cloudpickle ships it by value
+            return sum(1 for key in dask_scheduler.tasks if str(key).startswith("muscle-sweep-"))
+
+        with Client(address, timeout="30s") as client:
+            for _ in range(100):
+                left = client.run_on_scheduler(ours)
+                if left == 0:
+                    break
+                time.sleep(0.1)
+        assert left == 0
 
 
 @pytest.mark.parametrize("engine", ["h5netcdf", "netcdf4"])

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import signal
 import sys
 import time
@@ -667,15 +668,28 @@ def _run_pool(jobs: Sequence[Job], workers: int) -> Iterator[tuple[int, dict[str
         pool.join()
 
 
-def _run_dask(jobs: Sequence[Job], address: str) -> Iterator[tuple[int, dict[str, list[float]]]]:
-    from distributed import Client, as_completed
+_ADDRESS = re.compile(
+    r"^(?:(?:tcp|tls|ws|wss|ucx)://)?(?:[^\s/:\[\]]+|\[[0-9A-Fa-f:.]+\]):\d{1,5}/?$"
+)
 
+
+def _connect(address: str) -> Any:
+    """A dask.distributed Client of the scheduler at ``address``; ValueError if unreachable."""
+    from distributed import Client
+
+    if not isinstance(address, str) or not _ADDRESS.match(address):
+        raise ValueError(f"--scheduler must be an address like tcp://HOST:PORT; got {address!r}")
     try:
-        client = Client(address, timeout="10s", set_as_default=False)
-    except (OSError, TimeoutError) as exc:
+        return Client(address, timeout="10s", set_as_default=False)
+    except (OSError, TimeoutError, ValueError) as exc:
         raise ValueError(
-            f"--scheduler cannot reach a Dask scheduler at {address!r}: {exc}"
+            f"cannot reach a Dask scheduler at {address!r} (--scheduler): {exc}"
         ) from None
+
+
+def _run_dask(jobs: Sequence[Job], client: Any) -> Iterator[tuple[int, dict[str, list[float]]]]:
+    from distributed import as_completed
+
     tag = uuid.uuid4().hex[:12]  # task keys unique to this sweep on a shared cluster
     futures = []
     try:
@@ -748,7 +762,7 @@ def ensemble_map(
     done = np.zeros((points, len(seed_list)), dtype=bool)
     n_workers = _local_workers(workers, len(jobs), sims)
     if scheduler:
-        runner = _run_dask(jobs, scheduler)
+        runner = _run_dask(jobs, _connect(scheduler))
         where = scheduler
     elif n_workers > 1:
         runner = _run_pool(jobs, n_workers)
