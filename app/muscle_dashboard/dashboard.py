@@ -1,0 +1,505 @@
+"""The dashboard: control groups, the five views, presets, URL state and downloads.
+
+:class:`Dashboard` owns one :class:`~muscle_core.muscle.Muscle` and one
+:class:`~muscle_core.chain.Chain`; the widgets edit them, and every change becomes a
+numbered request (:class:`~.runner.Scheduler`) computed on a worker thread. Results come
+back to the session's event loop through ``add_next_tick_callback`` and are shown only
+if they answer the newest request.
+"""
+
+from __future__ import annotations
+
+import html
+import io
+import logging
+import time
+from collections.abc import Callable
+from concurrent.futures import Executor, Future
+from contextlib import contextmanager
+from functools import partial
+from typing import Any
+
+import holoviews as hv
+import panel as pn
+import param
+
+from muscle_core.chain import Chain, simulate
+from muscle_core.muscle import Muscle
+from muscle_core.reproduce import FIG5B_CHIS, FIG7_CHIS, PAPER_LAMBDAS, STABILISED_CHI
+
+from . import export, live, text, urlstate
+from .controls import ModelControls, Presets
+from .runner import (
+    CHAIN_FIELDS,
+    EXECUTOR,
+    MUSCLE_FIELDS,
+    RUNS,
+    Outcome,
+    Scheduler,
+    Snapshot,
+    compute,
+)
+from .status import headline, status_html
+from .views import ChainView, FigureView, TrajectoryView, explain
+
+__all__ = ["Dashboard"]
+
+log = logging.getLogger("muscle_dashboard")
+
+_DEFAULT = object()
+_OVERLAY_DELAY_MS = 250  # show the loading overlay only for updates slower than this
+
+PAPER_FIGURES = ("Fig. 3", "Fig. 6", "Fig. 7", "Fig. 5b")
+
+
+class Dashboard(pn.viewable.Viewer):
+    """The whole page. ``location``: Panel's Location to sync with (None: no URL)."""
+
+    last_update_ms = param.Number(default=None, allow_None=True, doc="Last server update, ms.")
+
+    def __init__(
+        self,
+        *,
+        muscle: Muscle | None = None,
+        chain: Chain | None = None,
+        location: Any = None,
+        executor: Executor | object | None = _DEFAULT,
+        **params: Any,
+    ) -> None:
+        super().__init__(**params)
+        live.install()
+        self.muscle = muscle if muscle is not None else Muscle()
+        self.chain = chain if chain is not None else Chain(self.muscle)
+        if self.chain.muscle is not self.muscle:
+            self.chain.muscle = self.muscle
+        self._doc = pn.state.curdoc
+        self._holding = False
+        self._t_request: dict[int, float] = {}
+        self.messages = pn.pane.Alert(
+            "",
+            alert_type="warning",
+            visible=False,
+            sizing_mode="stretch_width",
+            css_classes=["messages"],
+            styles={"font-size": "1.1em"},
+        )
+        refusals = urlstate.sync(location, self.muscle, self.chain) if location else []
+
+        self.scheduler = Scheduler(
+            self._deliver,
+            executor=EXECUTOR if executor is _DEFAULT else executor,  # type: ignore[arg-type]
+            dispatch=self._dispatch,
+        )
+        first = compute(Snapshot.of(0, self.muscle, self.chain))
+        if first.error:
+            # settings that cannot be computed (from a link): fall back to the defaults
+            refusals.append(f"could not compute these settings ({first.error}); showing defaults")
+            self._reset()
+            first = compute(Snapshot.of(0, self.muscle, self.chain))
+        self.current: Outcome = first
+        self.controls = ModelControls(self.muscle, self.chain)
+        self.presets = Presets(self.apply_preset)
+        self.force_length = FigureView(first.force_length, text.FORCE_LENGTH)
+        self.spectrum = FigureView(first.spectrum, text.SPECTRUM)
+        self.trajectories = TrajectoryView(first.trajectories, text.TRAJECTORIES)
+        assert first.result is not None
+        self.chain_view = ChainView(first.result)
+        self.chain_view.player.param.watch(self._on_frame, "value")
+        self.status = pn.pane.HTML(
+            status_html(first),
+            css_classes=["status-panel"],
+            sizing_mode="stretch_width",
+            styles={"font-size": "1.15em"},
+        )
+        self.spinner = pn.indicators.LoadingSpinner(
+            value=True,
+            visible=False,
+            size=34,
+            color="light",
+            bgcolor="dark",
+            name="",
+            margin=(5, 10),
+            css_classes=["busy"],
+        )
+        self._shown = {
+            first.snapshot.force_length_key,
+            first.snapshot.spectrum_key,
+            first.snapshot.run_key,
+        }
+        self.paper = PaperFigures(self)
+        self._build_exports()
+        self.muscle.param.watch(self._changed, list(MUSCLE_FIELDS))
+        self.chain.param.watch(self._changed, list(CHAIN_FIELDS))
+        self.show_messages(refusals)
+
+    # ---- requests ---------------------------------------------------------------------
+    def _changed(self, *events: Any) -> None:
+        if not self._holding:
+            self.request()
+
+    def request(self) -> int:
+        """Ask for the views of the current settings; returns the request id."""
+        shown = frozenset(self._shown)
+        t0 = time.perf_counter()
+        rid = self.scheduler.submit(
+            lambda i: self._stamp(i, t0, Snapshot.of(i, self.muscle, self.chain, shown))
+        )
+        if self.scheduler.busy:
+            self._set_busy(rid)
+        return rid
+
+    def _stamp(self, rid: int, t0: float, snap: Snapshot) -> Snapshot:
+        self._t_request = {rid: t0}
+        return snap
+
+    @contextmanager
+    def hold(self):
+        """Change several settings as one request."""
+        self._holding = True
+        try:
+            yield
+        finally:
+            self._holding = False
+        self.request()
+
+    def _dispatch(self, fn: Callable[[], None]) -> None:
+        """Run ``fn`` on this session's event loop (from a worker thread)."""
+        doc = self._doc
+        if doc is None or doc.session_context is None:
+            fn()
+            return
+
+        def on_loop() -> None:
+            from panel.io.state import set_curdoc
+
+            with set_curdoc(doc):
+                try:
+                    fn()
+                except Exception as exc:  # keep the session alive and say what happened
+                    log.exception("dashboard update failed")
+                    self.show_messages([f"update failed: {type(exc).__name__}: {exc}"])
+
+        try:
+            doc.add_next_tick_callback(on_loop)
+        except Exception:  # the session has ended; nothing to show
+            log.debug("session closed before a result arrived")
+
+    def _set_busy(self, rid: int) -> None:
+        self.spinner.visible = True
+        doc = self._doc
+        if doc is not None and doc.session_context is not None:
+            doc.add_timeout_callback(partial(self._overlay_if_busy, rid), _OVERLAY_DELAY_MS)
+
+    def _overlay_if_busy(self, rid: int) -> None:
+        if self.scheduler.busy and self.scheduler.latest == rid:
+            for pane in self._panes():
+                pane.loading = True
+
+    def _panes(self) -> list[Any]:
+        return [
+            self.force_length.figure.pane,
+            self.spectrum.figure.pane,
+            self.trajectories.figure.pane,
+            self.chain_view.figure.pane,
+            self.status,
+        ]
+
+    def _deliver(self, out: Outcome) -> None:
+        """Show one outcome (on the event loop; only the newest request's)."""
+        try:
+            if out.error or out.result is None:
+                self.show_messages([f"could not compute these settings: {out.error}"])
+                return
+            self.force_length.show(out.force_length)
+            self.spectrum.show(out.spectrum)
+            if out.trajectories is not None:
+                self.trajectories.show(out.trajectories)
+                self.chain_view.set_run(out.result)
+                self.trajectories.mark(self.chain_view.time)
+                self.figures_download.visible = False
+            snap = out.snapshot
+            self._shown = {snap.force_length_key, snap.spectrum_key, snap.run_key}
+            self.current = out
+            t0 = self._t_request.get(out.id)
+            self.last_update_ms = None if t0 is None else 1e3 * (time.perf_counter() - t0)
+            self.status.object = status_html(out, server_ms=self.last_update_ms)
+        finally:
+            if not self.scheduler.busy:
+                self.spinner.visible = False
+                for pane in self._panes():
+                    pane.loading = False
+
+    def _on_frame(self, event: Any) -> None:
+        self.trajectories.mark(self.chain_view.time)
+
+    # ---- presets, messages --------------------------------------------------------------
+    def _reset(self) -> None:
+        for obj, cls in ((self.muscle, Muscle), (self.chain, Chain)):
+            defaults = {
+                k: cls.param[k].default for k in (MUSCLE_FIELDS if cls is Muscle else CHAIN_FIELDS)
+            }
+            obj.param.update(**defaults)
+
+    def apply_preset(self, settings: dict[str, Any], figure: str | None = None) -> None:
+        """Defaults, then ``settings`` (names of Muscle or Chain parameters), one request."""
+        with self.hold():
+            self._reset()
+            for name, value in settings.items():
+                target = self.muscle if name in MUSCLE_FIELDS else self.chain
+                setattr(target, name, value)
+        if figure is not None:
+            self.paper.show(figure)
+
+    def show_messages(self, lines: list[str]) -> None:
+        if not lines:
+            return
+        body = "<br>".join(html.escape(line) for line in lines)
+        self.messages.object = f"<b>Not applied:</b> {body}"
+        self.messages.visible = True
+
+    def clear_messages(self, *_: Any) -> None:
+        self.messages.visible = False
+        self.messages.object = ""
+
+    # ---- downloads ---------------------------------------------------------------------
+    def _build_exports(self) -> None:
+        self.csv_download = pn.widgets.FileDownload(
+            callback=self._csv,
+            filename="muscle-run.csv",
+            label="Run as CSV",
+            button_type="default",
+            sizing_mode="stretch_width",
+        )
+        self.netcdf_download = pn.widgets.FileDownload(
+            callback=self._netcdf,
+            filename="muscle-run.nc",
+            label="Run as netCDF",
+            button_type="default",
+            sizing_mode="stretch_width",
+        )
+        self.figures_button = pn.widgets.Button(
+            name="Prepare figures (PNG)",
+            sizing_mode="stretch_width",
+            description="Draws the four live figures with matplotlib, in the background.",
+        )
+        self.figures_button.on_click(self._prepare_figures)
+        self.figures_download = pn.widgets.FileDownload(
+            filename="muscle-figures.zip",
+            label="Download figures (zip of PNG)",
+            button_type="success",
+            visible=False,
+            sizing_mode="stretch_width",
+        )
+
+    def _csv(self) -> io.StringIO:
+        assert self.current.result is not None
+        return io.StringIO(export.to_csv(self.current.result))
+
+    def _netcdf(self) -> io.BytesIO:
+        assert self.current.result is not None
+        return io.BytesIO(export.to_netcdf(self.current.result))
+
+    def _prepare_figures(self, *_: Any) -> None:
+        result = self.current.result
+        if result is None:
+            return
+        self.figures_button.loading = True
+        self.figures_download.visible = False
+        run = self.current.id
+        future = export.submit_figures(result, self.chain_view.player.value)
+        future.add_done_callback(lambda f: self._dispatch(partial(self._figures_ready, run, f)))
+
+    def _figures_ready(self, run: int, future: Future) -> None:
+        self.figures_button.loading = False
+        try:
+            data = future.result()
+        except Exception as exc:
+            self.show_messages([f"could not draw the figures: {type(exc).__name__}: {exc}"])
+            return
+        if run == self.current.id:
+            self.figures_download.file = io.BytesIO(data)
+            self.figures_download.visible = True
+
+    # ---- layout ------------------------------------------------------------------------
+    @property
+    def verdict(self) -> str:
+        return headline(self.current)
+
+    def sidebar(self) -> list[Any]:
+        dismiss = pn.widgets.Button(name="Dismiss message", button_type="light", visible=False)
+        dismiss.on_click(self.clear_messages)
+        self.messages.param.watch(lambda e: setattr(dismiss, "visible", e.new), "visible")
+        self._dismiss = dismiss
+        downloads = pn.Card(
+            self.csv_download,
+            self.netcdf_download,
+            self.figures_button,
+            self.figures_download,
+            title="Download",
+            collapsible=True,
+            sizing_mode="stretch_width",
+        )
+        return [self.presets, self.controls, downloads]
+
+    def main(self) -> list[Any]:
+        def card(title: str, *objs: Any, **kw: Any) -> pn.Card:
+            return pn.Card(
+                *objs,
+                title=title,
+                collapsible=False,
+                sizing_mode="stretch_width",
+                header_css_classes=["view-title"],
+                margin=(6, 6),
+                **kw,
+            )
+
+        live_tab = pn.Column(
+            pn.Row(
+                card("(e) Status", self.status, explain(text.STATUS), width_policy="max"),
+                card("(a) Force-length", self.force_length),
+                sizing_mode="stretch_width",
+            ),
+            card("(c) The chain", self.chain_view, explain(text.CHAIN)),
+            pn.Row(
+                card("(d) Stretch trajectories", self.trajectories),
+                card("(b) Eigenvalue spectrum", self.spectrum),
+                sizing_mode="stretch_width",
+            ),
+            sizing_mode="stretch_width",
+        )
+        tabs = pn.Tabs(
+            ("Live", live_tab),
+            ("Paper figures", self.paper),
+            dynamic=False,
+            sizing_mode="stretch_width",
+        )
+        return [pn.Row(self.messages, self._dismiss, sizing_mode="stretch_width"), tabs]
+
+    def template(self) -> pn.template.BootstrapTemplate:
+        sidebar = self.sidebar()
+        tmpl = pn.template.BootstrapTemplate(
+            title="muscle-core · dynamical stability of skeletal muscle",
+            sidebar=sidebar,
+            main=self.main(),
+            header=[self.spinner],
+            sidebar_width=400,
+        )
+        tmpl.config.raw_css.append(_CSS)
+        return tmpl
+
+    def __panel__(self) -> pn.viewable.Viewable:
+        sidebar = self.sidebar()
+        return pn.Row(pn.Column(*sidebar, width=400), pn.Column(*self.main()))
+
+
+# Projector-friendly sizes for the page itself (Bokeh text is scaled in live.install).
+_CSS = """
+body { font-size: 17px; }
+.bk-panel-models-layout-Card .card-title, .view-title { font-size: 1.25em; font-weight: 600; }
+"""
+
+
+class PaperFigures(pn.viewable.Viewer):
+    """The paper's multi-run figures, recomputed off the event loop on request."""
+
+    def __init__(self, dash: Dashboard, **params: Any) -> None:
+        super().__init__(**params)
+        self.dash = dash
+        self.choice = pn.widgets.RadioButtonGroup(
+            name="Figure",
+            options=list(PAPER_FIGURES),
+            value="Fig. 3",
+            button_type="default",
+        )
+        self.refresh = pn.widgets.Button(name="Recompute with the current settings")
+        self.pane = pn.pane.Bokeh(None, sizing_mode="stretch_width", min_height=420)
+        self.caption = pn.pane.HTML("", styles={"font-size": "1.1em"})
+        self.choice.param.watch(lambda e: self.show(e.new), "value")
+        self.refresh.on_click(lambda _e: self.show(self.choice.value))
+        self._latest = 0
+        self._started = False
+
+    def show(self, figure: str) -> None:
+        """Compute ``figure`` for the current settings in the background, then show it."""
+        if self.choice.value != figure:
+            self.choice.value = figure  # its watcher calls show again
+            return
+        self._latest += 1
+        rid = self._latest
+        snap = Snapshot.of(rid, self.dash.muscle, self.dash.chain)
+        self.pane.loading = True
+        executor = self.dash.scheduler.executor
+        if executor is None:
+            self._ready(rid, figure, _paper_figure(figure, snap))
+            return
+        future = executor.submit(_paper_figure, figure, snap)
+        future.add_done_callback(
+            lambda f: self.dash._dispatch(partial(self._collect, rid, figure, f))
+        )
+
+    def _collect(self, rid: int, figure: str, future: Future) -> None:
+        try:
+            model, caption = future.result()
+        except Exception as exc:
+            self.pane.loading = False
+            self.dash.show_messages([f"could not draw {figure}: {type(exc).__name__}: {exc}"])
+            return
+        self._ready(rid, figure, (model, caption))
+
+    def _ready(self, rid: int, figure: str, made: tuple[Any, str]) -> None:
+        if rid != self._latest:
+            return  # a newer figure was asked for meanwhile
+        model, caption = made
+        self.pane.object = model
+        self.caption.object = caption
+        self.pane.loading = False
+
+    def __panel__(self) -> pn.viewable.Viewable:
+        if not self._started:
+            self._started = True
+            self.show(self.choice.value)
+        return pn.Column(
+            pn.Row(self.choice, self.refresh),
+            explain(text.PAPER),
+            self.caption,
+            self.pane,
+            sizing_mode="stretch_width",
+        )
+
+
+def _paper_figure(figure: str, snap: Snapshot) -> tuple[Any, str]:
+    """(Bokeh model, caption) of one paper figure for these settings (worker thread)."""
+    from muscle_core import figures
+
+    base = snap.build()
+    muscle_values = dict(snap.muscle)
+    chain_values = dict(snap.chain)
+
+    def run(lambda_m: float, chi: float):
+        key = (
+            "run",
+            tuple({**muscle_values, "chi_bm": chi}.items()),
+            tuple({**chain_values, "lambda_m": lambda_m}.items()),
+        )
+        return RUNS.get(
+            key,
+            lambda: simulate(
+                Chain(
+                    Muscle(**{**muscle_values, "chi_bm": chi}),
+                    **{**chain_values, "lambda_m": lambda_m},
+                )
+            ),
+        )
+
+    if figure == "Fig. 5b":
+        obj = figures.total_for_chis(base.muscle, FIG5B_CHIS)
+        caption = "Total force-length curve for χ_BM = " + ", ".join(f"{c:g}" for c in FIG5B_CHIS)
+    elif figure == "Fig. 7":
+        obj = figures.stretch_panels({f"χ_BM = {c:g}": run(1.15, c) for c in FIG7_CHIS})
+        caption = "λ_M = 1.15 for χ_BM = " + ", ".join(f"{c:g}" for c in FIG7_CHIS)
+    else:
+        chi = STABILISED_CHI if figure == "Fig. 6" else 0.0
+        obj = figures.stretch_panels({f"λ_M = {lam:g}": run(lam, chi) for lam in PAPER_LAMBDAS})
+        caption = f"χ_BM = {chi:g}; λ_M = " + ", ".join(f"{lam:g}" for lam in PAPER_LAMBDAS)
+    model = hv.render(obj, backend="bokeh")
+    return model, f"<b>{figure}</b>: {caption}"

@@ -1,0 +1,138 @@
+"""Downloads of the current run: CSV, netCDF (xarray + h5netcdf) and PNG figures.
+
+The PNG figures are drawn by HoloViews' matplotlib backend, as ``muscle-core reproduce``
+does, in a separate worker process: loading that backend into the server would make
+:mod:`muscle_core.figures` style every object for two backends, doubling the cost of
+every live update. The worker is spawned on first use and kept; it imports neither
+Panel nor this package's Panel modules.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import site
+import zipfile
+from concurrent.futures import Future, ProcessPoolExecutor
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import muscle_core
+from muscle_core.chain import SimulationResult
+from muscle_core.stability import measured_growth_rate, report, verdict
+
+__all__ = ["attributes", "figures_zip", "submit_figures", "to_csv", "to_dataset", "to_netcdf"]
+
+_APP_DIR = str(Path(__file__).resolve().parent.parent)
+
+
+def attributes(result: SimulationResult) -> dict[str, Any]:
+    """Settings, verdict and solver diagnostics of a run, as flat JSON-like values."""
+    chain = result.chain
+    attrs: dict[str, Any] = {"muscle_core_version": muscle_core.__version__}
+    for owner in (chain.muscle, chain):
+        for name, value in owner.param.values().items():
+            if name not in ("name", "muscle"):
+                attrs[name] = value
+    rep = report(chain)
+    v = verdict(result)
+    attrs.update(
+        growth_rate_predicted=rep.growth_rate_predicted,
+        growth_rate_undamped=rep.growth_rate_undamped,
+        growth_rate_measured=measured_growth_rate(result),
+        stable_linear=int(rep.stable),
+        split=int(v.split),
+        time_to_split=v.time_to_split if v.time_to_split is not None else math.nan,
+        re_msk=chain.muscle.re_msk,
+    )
+    for key, value in result.solver_info().items():
+        attrs[f"solver_{key}"] = int(value) if isinstance(value, bool) else value
+    return attrs
+
+
+def to_csv(result: SimulationResult) -> str:
+    """Stretch of every segment against time; '#' lines carry the settings."""
+    head = [f"# {k} = {v}" for k, v in attributes(result).items()]
+    n = result.stretch.shape[1]
+    cols = ",".join(["t_s", *[f"lambda_{i}" for i in range(1, n + 1)]])
+    buf = io.StringIO()
+    buf.write("\n".join([*head, cols]) + "\n")
+    np.savetxt(buf, np.column_stack([result.t, result.stretch]), delimiter=",", fmt="%.10g")
+    return buf.getvalue()
+
+
+def to_dataset(result: SimulationResult) -> Any:
+    import xarray as xr
+
+    n = result.stretch.shape[1]
+    dims = ("time", "segment")
+    ds = xr.Dataset(
+        {
+            "stretch": (dims, result.stretch, {"long_name": "segment stretch lambda_i"}),
+            "strain_rate": (
+                dims,
+                result.strain_rate,
+                {"long_name": "normalised strain rate (d lambda_i/dt) / eps0"},
+            ),
+            "force": (dims, result.force, {"long_name": "segment force", "units": "N"}),
+        },
+        coords={
+            "time": ("time", result.t, {"units": "s"}),
+            "segment": ("segment", np.arange(1, n + 1)),
+        },
+    )
+    ds.attrs.update(
+        {k: (v if not isinstance(v, bool) else int(v)) for k, v in attributes(result).items()}
+    )
+    return ds
+
+
+def to_netcdf(result: SimulationResult) -> bytes:
+    buf = io.BytesIO()
+    to_dataset(result).to_netcdf(buf, engine="h5netcdf")
+    return buf.getvalue()
+
+
+def figures_zip(result: SimulationResult, frame: int) -> bytes:
+    """The four live figures of this run as PNGs in one zip (runs in the worker)."""
+    import holoviews as hv
+    import holoviews.plotting.mpl
+
+    from muscle_core import figures
+
+    chain = result.chain
+    objs = {
+        "force_length.png": figures.force_length(chain.muscle, chain.lambda_m),
+        "spectrum.png": figures.spectrum(chain),
+        "trajectories.png": figures.trajectories(result, float(result.t[frame])),
+        "chain.png": figures.chain_view(result, frame),
+    }
+    renderer = hv.Store.renderers["matplotlib"].instance(dpi=120, fig="png")
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as zf:
+        for name, obj in objs.items():
+            data, _ = renderer(obj)
+            zf.writestr(name, data)
+    return buf.getvalue()
+
+
+_POOL: ProcessPoolExecutor | None = None
+
+
+def submit_figures(result: SimulationResult, frame: int) -> Future:
+    """Start :func:`figures_zip` in the PNG worker process; returns its future."""
+    global _POOL
+    if _POOL is None:
+        # spawn: a clean process without Panel's or Bokeh's state; addsitedir makes
+        # this package importable there (Bokeh only adds app/ to sys.path while
+        # app/main.py runs).
+        _POOL = ProcessPoolExecutor(
+            max_workers=1,
+            mp_context=get_context("spawn"),
+            initializer=site.addsitedir,
+            initargs=(_APP_DIR,),
+        )
+    return _POOL.submit(figures_zip, result, frame)

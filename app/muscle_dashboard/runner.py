@@ -1,0 +1,280 @@
+"""Requests and their results: what the dashboard asks muscle_core for, off the event loop.
+
+A :class:`Snapshot` freezes the settings at the moment of a control change (the widgets
+keep moving while the worker runs). :func:`compute` turns it into an :class:`Outcome`:
+the HoloViews objects of :mod:`muscle_core.figures` and the numbers of the status panel.
+It skips the figures whose inputs equal what is already on screen and keeps recent
+answers in small process-wide caches (presets and back-and-forth slider moves repeat).
+
+:class:`Scheduler` numbers the requests, runs at most one at a time per session on a
+thread pool, keeps only the newest waiting request, and hands an outcome to the page
+only if it answers the newest request: a stale result never replaces a fresher one.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections import OrderedDict
+from collections.abc import Callable, Hashable
+from concurrent.futures import Executor, Future, ThreadPoolExecutor
+from dataclasses import dataclass, field
+from typing import Any
+
+from muscle_core import figures
+from muscle_core.chain import Chain, SimulationResult, simulate
+from muscle_core.muscle import CriticalChi, Muscle
+from muscle_core.stability import (
+    StabilityReport,
+    Verdict,
+    measured_growth_rate,
+    report,
+    verdict,
+)
+
+__all__ = ["EXECUTOR", "Outcome", "Scheduler", "Snapshot", "compute"]
+
+#: Muscle parameters the dashboard controls (all others keep the paper's values)
+MUSCLE_FIELDS = (
+    "curves",
+    "activation",
+    "chi_bm",
+    "kappa_ratio",
+    "nu",
+    "lame",
+    "f0",
+    "length",
+    "eps0",
+    "sigma0",
+    "density",
+)
+#: Chain parameters the dashboard controls
+CHAIN_FIELDS = ("lambda_m", "segments", "perturbation", "seed", "t_end", "frames", "model")
+
+#: shared by every session of this server process; two workers for two cores
+EXECUTOR = ThreadPoolExecutor(max_workers=2, thread_name_prefix="muscle-dashboard")
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """The settings of one request, immutable. ``shown`` are the keys already on screen."""
+
+    id: int
+    muscle: tuple[tuple[str, Any], ...]
+    chain: tuple[tuple[str, Any], ...]
+    shown: frozenset[Hashable] = frozenset()
+
+    @classmethod
+    def of(cls, rid: int, muscle: Muscle, chain: Chain, shown: frozenset = frozenset()):
+        return cls(
+            rid,
+            tuple((k, getattr(muscle, k)) for k in MUSCLE_FIELDS),
+            tuple((k, getattr(chain, k)) for k in CHAIN_FIELDS),
+            shown,
+        )
+
+    def build(self) -> Chain:
+        """Fresh model objects: the worker never touches the ones the widgets edit."""
+        return Chain(Muscle(**dict(self.muscle)), **dict(self.chain))
+
+    @property
+    def lambda_m(self) -> float:
+        return float(dict(self.chain)["lambda_m"])
+
+    # Each view depends on part of the settings; its key says which.
+    @property
+    def force_length_key(self) -> Hashable:
+        return ("force_length", self.muscle, self.lambda_m)
+
+    @property
+    def spectrum_key(self) -> Hashable:
+        c = dict(self.chain)
+        return ("spectrum", self.muscle, self.lambda_m, c["segments"])
+
+    @property
+    def run_key(self) -> Hashable:
+        return ("run", self.muscle, self.chain)
+
+
+@dataclass
+class Outcome:
+    """Everything one request produced. Figures are None when the screen already has them."""
+
+    snapshot: Snapshot
+    force_length: Any = None
+    spectrum: Any = None
+    trajectories: Any = None
+    result: SimulationResult | None = None
+    report: StabilityReport | None = None
+    verdict: Verdict | None = None
+    growth_measured: float = math.nan
+    critical: CriticalChi | None = None
+    dips: list[tuple[float, float]] = field(default_factory=list)
+    re_msk: float = math.nan
+    timings: dict[str, float] = field(default_factory=dict)
+    error: str | None = None
+
+    @property
+    def id(self) -> int:
+        return self.snapshot.id
+
+
+class _LRU:
+    """A small thread-safe LRU cache (several sessions share it)."""
+
+    def __init__(self, size: int) -> None:
+        self.size = size
+        self._data: OrderedDict[Hashable, Any] = OrderedDict()
+        self._lock = threading.Lock()
+
+    def get(self, key: Hashable, make: Callable[[], Any]) -> Any:
+        with self._lock:
+            if key in self._data:
+                self._data.move_to_end(key)
+                return self._data[key]
+        value = make()
+        with self._lock:
+            self._data[key] = value
+            while len(self._data) > self.size:
+                self._data.popitem(last=False)
+        return value
+
+    def clear(self) -> None:
+        with self._lock:
+            self._data.clear()
+
+
+# Figures are a few hundred kB each; a run at N = 1000 is about 5 MB.
+FIGURES = _LRU(64)
+RUNS = _LRU(12)
+MUSCLE_FACTS = _LRU(64)
+
+
+def _timed(timings: dict[str, float], name: str, fn: Callable[[], Any]) -> Any:
+    start = time.perf_counter()
+    try:
+        return fn()
+    finally:
+        timings[name] = time.perf_counter() - start
+
+
+def compute(snap: Snapshot) -> Outcome:
+    """Answer one request (runs on a worker thread). Errors become ``Outcome.error``."""
+    out = Outcome(snap)
+    t0 = time.perf_counter()
+    try:
+        chain = snap.build()
+        muscle = chain.muscle
+        tm = out.timings
+        out.critical, out.dips = _timed(
+            tm,
+            "muscle",
+            lambda: MUSCLE_FACTS.get(
+                ("facts", snap.muscle), lambda: (muscle.critical_chi(), muscle.dips())
+            ),
+        )
+        out.re_msk = muscle.re_msk
+        if snap.force_length_key not in snap.shown:
+            out.force_length = _timed(
+                tm,
+                "force_length",
+                lambda: FIGURES.get(
+                    snap.force_length_key, lambda: figures.force_length(muscle, chain.lambda_m)
+                ),
+            )
+        out.report = _timed(tm, "report", lambda: report(chain))
+        if snap.spectrum_key not in snap.shown:
+            out.spectrum = _timed(
+                tm,
+                "spectrum",
+                lambda: FIGURES.get(snap.spectrum_key, lambda: figures.spectrum(chain)),
+            )
+        out.result = _timed(tm, "simulate", lambda: RUNS.get(snap.run_key, lambda: simulate(chain)))
+        if snap.run_key not in snap.shown:
+            # the marker layer is moved frame by frame by the player; start it at t = 0
+            out.trajectories = _timed(
+                tm,
+                "trajectories",
+                lambda: FIGURES.get(
+                    ("trajectories", snap.run_key),
+                    lambda: figures.trajectories(out.result, 0.0),
+                ),
+            )
+        out.verdict = verdict(out.result)
+        out.growth_measured = measured_growth_rate(out.result)
+    except Exception as exc:  # a bad combination must not take the session down
+        out.error = f"{type(exc).__name__}: {exc}"
+    out.timings["compute"] = time.perf_counter() - t0
+    return out
+
+
+class Scheduler:
+    """Request ids, one run at a time, newest-wins delivery.
+
+    ``submit(make)`` numbers a new request and calls ``make(id)`` for its snapshot. If a
+    run is in flight the snapshot waits (replacing any older waiting one); when the run
+    ends its outcome is delivered only if it answers the newest request, then the
+    waiting snapshot starts. ``executor=None`` computes synchronously (tests,
+    benchmarks). ``dispatch`` moves a finished future back to the page's event loop.
+    """
+
+    def __init__(
+        self,
+        deliver: Callable[[Outcome], None],
+        *,
+        executor: Executor | None = EXECUTOR,
+        dispatch: Callable[[Callable[[], None]], None] | None = None,
+        work: Callable[[Snapshot], Outcome] = compute,
+    ) -> None:
+        self.deliver = deliver
+        self.executor = executor
+        self.dispatch = dispatch or (lambda fn: fn())
+        self.work = work
+        self.latest = 0
+        self.delivered = 0
+        self.superseded = 0
+        self._running: Snapshot | None = None
+        self._waiting: Snapshot | None = None
+
+    @property
+    def busy(self) -> bool:
+        return self._running is not None or self._waiting is not None
+
+    def submit(self, make: Callable[[int], Snapshot]) -> int:
+        self.latest += 1
+        snap = make(self.latest)
+        if self.executor is None:
+            self._finish(snap, self.work(snap))
+            return snap.id
+        if self._running is not None:
+            if self._waiting is not None:
+                self.superseded += 1
+            self._waiting = snap
+        else:
+            self._start(snap)
+        return snap.id
+
+    def _start(self, snap: Snapshot) -> None:
+        assert self.executor is not None
+        self._running = snap
+        future = self.executor.submit(self.work, snap)
+        future.add_done_callback(lambda f: self.dispatch(lambda: self._collect(snap, f)))
+
+    def _collect(self, snap: Snapshot, future: Future) -> None:
+        try:
+            outcome = future.result()
+        except Exception as exc:  # compute() catches its own; this is a crashed worker
+            outcome = Outcome(snap, error=f"{type(exc).__name__}: {exc}")
+        self._running = None
+        self._finish(snap, outcome)
+        if self._waiting is not None and self._running is None:
+            waiting, self._waiting = self._waiting, None
+            self._start(waiting)
+
+    def _finish(self, snap: Snapshot, outcome: Outcome) -> None:
+        if snap.id != self.latest or snap.id <= self.delivered:
+            self.superseded += 1
+            return
+        self.delivered = snap.id
+        self.deliver(outcome)

@@ -1,0 +1,99 @@
+"""The status panel: the verdict of one run next to the linear prediction, as HTML."""
+
+from __future__ import annotations
+
+import html
+import math
+
+from .runner import Outcome
+
+__all__ = ["headline", "status_html"]
+
+_GREEN, _RED, _AMBER = "#1a7f37", "#c62828", "#b26a00"
+
+
+def _num(x: float | None, unit: str = "", digits: int = 3) -> str:
+    if x is None or not math.isfinite(x):
+        return "n/a"
+    return f"{x:.{digits}g}{' ' + unit if unit else ''}"
+
+
+def headline(out: Outcome) -> str:
+    """'splits', 'stable' or 'undecided' (the run neither split nor settled by t_end)."""
+    v = out.verdict
+    if v is None:
+        return "n/a"
+    if v.split:
+        return "splits"
+    return "stable" if v.stable else "undecided"
+
+
+def status_html(out: Outcome, *, server_ms: float | None = None) -> str:
+    """The panel for one outcome. ``server_ms``: the whole update, if measured."""
+    if out.result is None or out.report is None:
+        msg = html.escape(out.error or "no result")
+        return f'<div class="status" data-verdict="error"><b>Could not compute:</b> {msg}</div>'
+    word = headline(out)
+    colour = {"splits": _RED, "stable": _GREEN}.get(word, _AMBER)
+    rep, v, res = out.report, out.verdict, out.result
+    chain = res.chain
+    linear = "unstable" if not rep.stable else "stable"
+    agree = (word == "splits") == (not rep.stable) or word == "undecided"
+    if word == "splits":
+        detail = f"two groups form; the spread grew 10-fold by t = {_num(v.time_to_split, 's')}"
+    elif word == "stable":
+        detail = "the spread of the stretches dies out"
+    else:
+        detail = f"the spread changes but has not grown 10-fold by t_end = {_num(chain.t_end, 's')}"
+    crit = out.critical
+    dips = [f"[{a:.3f}, {b:.3f}]" for a, b in out.dips]
+    on_dip = any(a < chain.lambda_m < b for a, b in out.dips)
+    solver = res.solver_info()
+    ok = "reached t_end" if res.success else f"FAILED: {html.escape(res.message)}"
+    rows = [
+        (
+            "Linear theory (damped)",
+            f"{linear}: max Re ω = {_num(rep.growth_rate_predicted, '1/s')}",
+        ),
+        ("Measured growth rate", _num(out.growth_measured, "1/s")),
+        ("Paper's undamped max Re ω", _num(rep.growth_rate_undamped, "1/s")),
+        ("Time to split", _num(v.time_to_split, "s") if v.time_to_split is not None else "never"),
+        ("Slope ∂F/∂λ at λ_M", f"{rep.slope:+.3g} F0" + (" (on the dip)" if on_dip else "")),
+        ("Re_MSK", _num(out.re_msk, digits=3)),
+        ("Dips of the total curve", ", ".join(dips) if dips else "none"),
+        (
+            "Critical χ_BM",
+            _num(crit.chi, digits=3)
+            + (f" (binds at λ = {crit.stretch:.3f})" if crit and crit.stretch is not None else "")
+            if crit
+            else "n/a",
+        ),
+        (
+            "Solver",
+            f"{html.escape(str(solver['name']))}, {ok}; {solver['steps']} steps, "
+            f"{solver['rhs_evaluations']} RHS, {solver['jacobian_evaluations']} Jacobians, "
+            f"{1e3 * float(solver['wall_seconds']):.0f} ms",
+        ),
+    ]
+    if server_ms is not None:
+        rows.append(
+            (
+                "Server update",
+                f"{server_ms:.0f} ms (compute {1e3 * out.timings.get('compute', 0):.0f} ms)",
+            )
+        )
+    table = "".join(f'<tr><th scope="row">{k}</th><td>{val}</td></tr>' for k, val in rows)
+    warn = (
+        ""
+        if agree
+        else f'<p style="color:{_AMBER}">The run and the linear theory disagree: '
+        "the perturbation may be too large for linear theory, or t_end too short.</p>"
+    )
+    return (
+        f'<div class="status" data-verdict="{word}">'
+        f'<div class="verdict" style="font-size:2.1em;font-weight:700;color:{colour}">'
+        f"{word.upper()}</div>"
+        f'<div class="verdict-detail" style="margin-bottom:0.4em">{detail}</div>'
+        f"{warn}"
+        f'<table class="status-table">{table}</table></div>'
+    )
