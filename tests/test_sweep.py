@@ -315,6 +315,7 @@ def test_grid_forms_and_seeds():
         (["--scheduler", "tcp://127.0.0.1:1"], "--scheduler applies to --nonlinear"),
         (["--grid", "chi_bm=0,1", "--grid", "chi_bm=0.5"], "--grid chi_bm is given twice"),
         (["--chi-bm", "2"], "--chi-bm must be a number in [0, 1]; got 2"),
+        (["--nonlinear", "--grid", "segments=5,200000"], "segments must be a whole number in"),
     ],
 )
 def test_bad_sweep_options_exit_2(argv, message, capsys):

@@ -48,7 +48,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import __version__
-from .chain import DEFAULT_RTOL, Chain, simulate
+from .chain import DEFAULT_RTOL, MAX_SEGMENTS, Chain, simulate
 from .curves import get_family
 from .material import NeoHookean
 from .muscle import Muscle
@@ -747,6 +747,11 @@ def ensemble_map(
     ax = grid_axes(axes)
     vals = _grid_values(ax, base)
     full_shape = tuple(vals[k].size for k in GRID_PARAMETERS)
+    if int(vals["segments"].max()) > MAX_SEGMENTS:
+        raise ValueError(
+            f"segments must be a whole number in [3, {MAX_SEGMENTS}] for simulation "
+            f"ensembles (--nonlinear); got {int(vals['segments'].max())}"
+        )
     points = math.prod(full_shape)
     sims = points * len(seed_list)
     if sims > MAX_SIMULATIONS:
