@@ -316,6 +316,9 @@ def test_grid_forms_and_seeds():
         (["--grid", "chi_bm=0,1", "--grid", "chi_bm=0.5"], "--grid chi_bm is given twice"),
         (["--chi-bm", "2"], "--chi-bm must be a number in [0, 1]; got 2"),
         (["--nonlinear", "--grid", "segments=5,200000"], "segments must be a whole number in"),
+        (["--lambda-m", "1.1"], "--lambda-m is swept by the default grid (lambda_m=0.5:1.7"),
+        (["--grid", "lambda_m=1,1.1", "--lambda-m", "1.1"], "--lambda-m and --grid lambda_m"),
+        (["--seed", "3", "--nonlinear"], "--seed has no effect on sweep; give the seeds with"),
     ],
 )
 def test_bad_sweep_options_exit_2(argv, message, capsys):

@@ -164,6 +164,17 @@ def cmd_sweep(args: argparse.Namespace, chain: Chain) -> dict[str, Any]:
         if key in axes:
             raise ValueError(f"--grid {key} is given twice")
         axes[key] = values
+    for key in axes:  # a swept parameter cannot also be fixed
+        opt = "--" + key.replace("_", "-")
+        if getattr(args, key, None) is not None:
+            if not args.grid:
+                raise ValueError(
+                    f"{opt} is swept by the default grid ({' '.join(DEFAULT_GRID)}); "
+                    "give --grid axes that leave it fixed"
+                )
+            raise ValueError(f"{opt} and --grid {key} both set it; give one of them")
+    if args.seed is not None:
+        raise ValueError("--seed has no effect on sweep; give the seeds with --seeds")
     out_path = sweep.check_output_path(args.out, label="--out") if args.out else None
     if args.scheduler and not args.nonlinear:
         raise ValueError(
