@@ -45,7 +45,7 @@ class ModelControls(pn.viewable.Viewer):
         lam_lo, lam_hi = _bounds(c.lambda_m)
         self.lambda_m = _W.EditableFloatSlider.from_param(
             c.lambda_m,
-            name="λ_M: whole-muscle stretch",
+            label="λ_M: whole-muscle stretch",
             start=0.5,
             end=1.7,
             step=0.005,
@@ -57,7 +57,7 @@ class ModelControls(pn.viewable.Viewer):
         # [0, 0.01] in steps of 1e-5; the box takes any value in [0, 1].
         self.chi_bm = _W.EditableFloatSlider.from_param(
             m.chi_bm,
-            name="χ_BM: base-material fraction",
+            label="χ_BM: base-material fraction",
             start=0.0,
             end=0.01,
             step=1e-5,
@@ -68,7 +68,7 @@ class ModelControls(pn.viewable.Viewer):
         seg = DashboardLimits.param.segments
         self.segments = _W.EditableIntSlider.from_param(
             c.segments,
-            name="N: segments",
+            label="N: segments",
             start=3,
             end=seg.bounds[1],
             step=1,
@@ -77,7 +77,7 @@ class ModelControls(pn.viewable.Viewer):
         )
         self.kappa_ratio = _W.EditableFloatSlider.from_param(
             m.kappa_ratio,
-            name="κ/σ₀: bulk modulus / max stress",
+            label="κ/σ₀: bulk modulus / max stress",
             start=0.1,
             end=100.0,
             step=0.1,
@@ -87,31 +87,31 @@ class ModelControls(pn.viewable.Viewer):
         )
         self.activation = _W.FloatSlider.from_param(
             m.activation,
-            name="a: activation",
+            label="a: activation",
             start=0.0,
             end=1.0,
             step=0.01,
         )
         self.curves = _W.Select.from_param(
-            m.curves, name="Curve family", description=_tip(m.curves)
+            m.curves, label="Curve family", description=_tip(m.curves)
         )
         self.lame = _W.RadioButtonGroup.from_param(
-            m.lame, name="Lamé convention", button_type="default", description=_tip(m.lame)
+            m.lame, label="Lamé convention", color="default", description=_tip(m.lame)
         )
         self.nu = _W.FloatInput.from_param(
             m.nu,
-            name="\u03bd: Poisson's ratio",
+            label="\u03bd: Poisson's ratio",
             step=0.001,
             start=-0.999,
             end=0.4999,
             description=_tip(m.nu),
         )
         self.model = _W.RadioButtonGroup.from_param(
-            c.model, name="Model", button_type="default", description=_tip(c.model)
+            c.model, label="Model", color="default", description=_tip(c.model)
         )
         self.perturbation = _W.EditableFloatSlider.from_param(
             c.perturbation,
-            name="Perturbation a (\u00d7 l_s)",
+            label="Perturbation a (\u00d7 l_s)",
             start=0.001,
             end=0.05,
             step=0.001,
@@ -122,7 +122,7 @@ class ModelControls(pn.viewable.Viewer):
         tend = DashboardLimits.param.t_end
         self.t_end = _W.EditableFloatSlider.from_param(
             c.t_end,
-            name="t_end: muscle time (s)",
+            label="t_end: muscle time (s)",
             start=0.5,
             end=20.0,
             step=0.5,
@@ -131,11 +131,11 @@ class ModelControls(pn.viewable.Viewer):
             format="0.0[0]",
         )
         self.seed = _W.IntInput.from_param(
-            c.seed, name="Seed", start=0, end=2**32 - 1, description=_tip(c.seed)
+            c.seed, label="Seed", start=0, end=2**32 - 1, description=_tip(c.seed)
         )
         self.perturb_again = _W.Button(
-            name="Perturb again",
-            button_type="primary",
+            label="Perturb again",
+            color="primary",
             description="A new random start: the next seed.",
         )
         self.perturb_again.on_click(self._next_seed)
@@ -210,7 +210,7 @@ class Presets(pn.viewable.Viewer):
         self._apply = apply
         self.buttons = []
         for label, (settings, fig) in PRESETS.items():
-            b = _W.Button(name=label, button_type="light", sizing_mode="stretch_width")
+            b = _W.Button(label=label, color="light", sizing_mode="stretch_width")
             b.on_click(lambda _e, s=settings, f=fig: self._apply(dict(s), f))
             self.buttons.append(b)
 

@@ -83,6 +83,9 @@ class Dashboard(pn.viewable.Viewer):
             css_classes=["messages"],
             styles={"font-size": "1.1em"},
         )
+        self._dismiss = pn.widgets.Button(label="Dismiss", color="light", visible=False, width=110)
+        self._dismiss.on_click(self.clear_messages)
+        self.messages.param.watch(lambda e: setattr(self._dismiss, "visible", e.new), "visible")
         refusals = urlstate.sync(location, self.muscle, self.chain) if location else []
 
         self.scheduler = Scheduler(
@@ -117,7 +120,7 @@ class Dashboard(pn.viewable.Viewer):
             size=34,
             color="light",
             bgcolor="dark",
-            name="",
+            label="",
             margin=(5, 10),
             css_classes=["busy"],
         )
@@ -267,18 +270,18 @@ class Dashboard(pn.viewable.Viewer):
             callback=self._csv,
             filename="muscle-run.csv",
             label="Run as CSV",
-            button_type="default",
+            color="default",
             sizing_mode="stretch_width",
         )
         self.netcdf_download = pn.widgets.FileDownload(
             callback=self._netcdf,
             filename="muscle-run.nc",
             label="Run as netCDF",
-            button_type="default",
+            color="default",
             sizing_mode="stretch_width",
         )
         self.figures_button = pn.widgets.Button(
-            name="Prepare figures (PNG)",
+            label="Prepare figures (PNG)",
             sizing_mode="stretch_width",
             description="Draws the four live figures with matplotlib, in the background.",
         )
@@ -286,7 +289,7 @@ class Dashboard(pn.viewable.Viewer):
         self.figures_download = pn.widgets.FileDownload(
             filename="muscle-figures.zip",
             label="Download figures (zip of PNG)",
-            button_type="success",
+            color="success",
             visible=False,
             sizing_mode="stretch_width",
         )
@@ -326,10 +329,6 @@ class Dashboard(pn.viewable.Viewer):
         return headline(self.current)
 
     def sidebar(self) -> list[Any]:
-        dismiss = pn.widgets.Button(name="Dismiss message", button_type="light", visible=False)
-        dismiss.on_click(self.clear_messages)
-        self.messages.param.watch(lambda e: setattr(dismiss, "visible", e.new), "visible")
-        self._dismiss = dismiss
         downloads = pn.Card(
             self.csv_download,
             self.netcdf_download,
@@ -373,6 +372,8 @@ class Dashboard(pn.viewable.Viewer):
             dynamic=False,
             sizing_mode="stretch_width",
         )
+        tabs.param.watch(lambda e: e.new == 1 and self.paper.ensure_started(), "active")
+        self.tabs = tabs
         return [pn.Row(self.messages, self._dismiss, sizing_mode="stretch_width"), tabs]
 
     def template(self) -> pn.template.BootstrapTemplate:
@@ -406,12 +407,12 @@ class PaperFigures(pn.viewable.Viewer):
         super().__init__(**params)
         self.dash = dash
         self.choice = pn.widgets.RadioButtonGroup(
-            name="Figure",
+            label="Figure",
             options=list(PAPER_FIGURES),
             value="Fig. 3",
-            button_type="default",
+            color="default",
         )
-        self.refresh = pn.widgets.Button(name="Recompute with the current settings")
+        self.refresh = pn.widgets.Button(label="Recompute with the current settings")
         self.pane = pn.pane.Bokeh(None, sizing_mode="stretch_width", min_height=420)
         self.caption = pn.pane.HTML("", styles={"font-size": "1.1em"})
         self.choice.param.watch(lambda e: self.show(e.new), "value")
@@ -421,6 +422,7 @@ class PaperFigures(pn.viewable.Viewer):
 
     def show(self, figure: str) -> None:
         """Compute ``figure`` for the current settings in the background, then show it."""
+        self._started = True
         if self.choice.value != figure:
             self.choice.value = figure  # its watcher calls show again
             return
@@ -454,10 +456,13 @@ class PaperFigures(pn.viewable.Viewer):
         self.caption.object = caption
         self.pane.loading = False
 
-    def __panel__(self) -> pn.viewable.Viewable:
+    def ensure_started(self) -> None:
+        """Compute the first figure when the tab is first opened (not for every page)."""
         if not self._started:
             self._started = True
             self.show(self.choice.value)
+
+    def __panel__(self) -> pn.viewable.Viewable:
         return pn.Column(
             pn.Row(self.choice, self.refresh),
             explain(text.PAPER),

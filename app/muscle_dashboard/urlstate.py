@@ -54,10 +54,11 @@ def parse(name: str, raw: Any) -> Any:
     owner, pname = URL_FIELDS[name]
     if isinstance(raw, str):
         raw = raw.strip()
-    value = coerce(owner, pname, raw, label=name)
     if pname in DashboardLimits.param:
-        value = coerce(DashboardLimits, pname, value, label=name)
-    return value
+        # the dashboard's range lies inside the model's: check it first, so the message
+        # gives the range the page accepts
+        raw = coerce(DashboardLimits, pname, raw, label=name)
+    return coerce(owner, pname, raw, label=name)
 
 
 def split_query(query: Mapping[str, Any]) -> tuple[dict[str, dict[str, Any]], list[str]]:

@@ -84,7 +84,7 @@ class ChainView(pn.viewable.Viewer):
         self.figure = LiveFigure(self._element(0), **{**_PLOT, "min_height": 260})
         n = result.t.size
         self.player = pn.widgets.Player(
-            name="Frame",
+            label="Frame",
             start=0,
             end=n - 1,
             value=0,
@@ -98,7 +98,7 @@ class ChainView(pn.viewable.Viewer):
             visible_loop_options=["once", "loop", "reflect"],
         )
         self.speed = pn.widgets.Select(
-            name="Speed",
+            label="Speed",
             options=SPEEDS,
             value=1.0,
             width=170,
@@ -149,7 +149,11 @@ class ChainView(pn.viewable.Viewer):
                 cds = sub.handles.get("cds")
                 if cds is None:
                     continue
-                new, _, _ = sub.get_data(element, sub.current_ranges, sub.style[sub.cyclic_index])
+                # what HoloViews' own update computes for this glyph: its data, then
+                # the style mappings (e.g. the colour column from the stretch)
+                style = sub.style[sub.cyclic_index]
+                new, _, style = sub.get_data(element, sub.current_ranges, style)
+                sub._apply_transforms(element, new, sub.current_ranges, style)
                 cds.data = dict(new)
         title = hv.Store.lookup_options("bokeh", parts[hv.Rectangles], "plot").kwargs.get("title")
         if title:

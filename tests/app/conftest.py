@@ -1,0 +1,28 @@
+"""In-process tests of the dashboard: the app's package is importable from app/."""
+
+import sys
+from pathlib import Path
+
+import pytest
+
+APP = Path(__file__).resolve().parents[2] / "app"
+if str(APP) not in sys.path:
+    sys.path.insert(0, str(APP))
+
+
+@pytest.fixture
+def document():
+    from bokeh.document import Document
+
+    return Document()
+
+
+@pytest.fixture
+def dashboard(document):
+    """A synchronous dashboard (no thread pool) rendered into a Bokeh document."""
+    import panel as pn
+    from muscle_dashboard.dashboard import Dashboard
+
+    dash = Dashboard(executor=None)
+    pn.Column(*dash.sidebar(), *dash.main()).get_root(document)
+    return dash

@@ -1,0 +1,235 @@
+"""View tests: a control change produces the new data in the plot objects.
+
+Every expected value is computed here from muscle_core directly on freshly built model
+objects (not read back from the dashboard), and compared with what the live Bokeh
+figures hold.
+"""
+
+from concurrent.futures import Future
+
+import numpy as np
+import pytest
+from bokeh.models import GlyphRenderer, Span
+from muscle_dashboard import dashboard as dashboard_module
+from muscle_dashboard import runner
+
+from muscle_core import Chain, Muscle, figures, simulate
+from muscle_core.stability import damped_spectrum, undamped_spectrum
+
+
+def _figure(view):
+    (fig,) = view.figure.bokeh_figures()
+    return fig
+
+
+def _columns(fig, *names):
+    """Visible glyph data sources that have all of ``names``."""
+    return [
+        r.data_source.data
+        for r in fig.renderers
+        if isinstance(r, GlyphRenderer)
+        and r.visible
+        and all(n in r.data_source.data for n in names)
+    ]
+
+
+def _spans(fig, dimension):
+    return [
+        r.location
+        for r in fig.renderers
+        if isinstance(r, Span) and r.visible and r.dimension == dimension
+    ]
+
+
+def test_lambda_m_change_redraws_every_view(dashboard):
+    dashboard.chain.lambda_m = 0.85
+    assert dashboard.verdict == "stable"
+    assert 'data-verdict="stable"' in dashboard.status.object
+    before = {np.round(x, 9) for x in _columns(_figure(dashboard.spectrum), "re")[0]["re"]}
+
+    dashboard.chain.lambda_m = 1.15
+    assert dashboard.verdict == "splits"
+    assert 'data-verdict="splits"' in dashboard.status.object
+
+    # (b) the plotted eigenvalues are the damped and undamped spectra of the new chain
+    chain = Chain(Muscle(), lambda_m=1.15, segments=17)
+    expected = np.concatenate([damped_spectrum(chain), undamped_spectrum(chain)])
+    shown = np.concatenate(
+        [d["re"] + 1j * d["im"] for d in _columns(_figure(dashboard.spectrum), "re")]
+    )
+    assert shown.size == expected.size
+    np.testing.assert_allclose(np.sort_complex(shown), np.sort_complex(expected), rtol=1e-12)
+    assert before != {np.round(x, 9) for x in shown.real[: shown.size // 2]}
+    assert max(shown.real) > 0 > max(damped_spectrum(Chain(Muscle(), lambda_m=0.85)).real)
+
+    # (a) the lambda_M marker moved
+    assert 1.15 in _spans(_figure(dashboard.force_length), "height")
+
+    # (d) the trajectories are the new run's stretches (NaN-separated paths)
+    run = simulate(Chain(Muscle(), lambda_m=1.15, segments=17))
+    ys = np.concatenate(
+        [
+            np.concatenate([np.asarray(y, float) for y in d["ys"]])
+            for d in _columns(_figure(dashboard.trajectories), "ys")
+        ]
+    )
+    ys = ys[np.isfinite(ys)]
+    np.testing.assert_allclose(np.sort(ys), np.sort(run.stretch.ravel()), rtol=1e-9)
+
+    # (c) the chain's bars: lengths l_i l_s, all of them adding up to lambda_M L_opt
+    quad = _columns(_figure(dashboard.chain_view), "left", "right")[0]
+    widths = np.asarray(quad["right"]) - np.asarray(quad["left"])
+    frame = dashboard.chain_view.player.value
+    np.testing.assert_allclose(widths, run.stretch[frame] * 0.3 / 17, rtol=1e-9)
+    assert widths.sum() == pytest.approx(1.15 * 0.3, rel=1e-9)
+
+
+def test_chi_bm_and_family_change_the_force_length_curve(dashboard):
+    dashboard.muscle.param.update(chi_bm=0.002, curves="degroote2016")
+    fig = _figure(dashboard.force_length)
+    muscle = Muscle(chi_bm=0.002, curves="degroote2016")
+    sc = muscle.static_curve()
+    totals = [d["force"] for d in _columns(fig, "force") if len(d["force"]) == sc.stretch.size]
+    assert any(np.allclose(y, sc.total, rtol=1e-12) for y in totals)
+    assert "degroote2016" in fig.title.text
+    # chi_BM = 0.002 is above this family's critical value: no dip on l >= 1 is shaded
+    assert muscle.critical_chi().chi < 0.002
+    assert dashboard.verdict == "stable"
+
+
+def test_segments_change_resizes_chain_and_spectrum(dashboard):
+    dashboard.chain.segments = 40
+    shown = sum(len(d["re"]) for d in _columns(_figure(dashboard.spectrum), "re"))
+    assert shown == 4 * 39  # 2(N-1) damped + 2(N-1) undamped
+    quad = _columns(_figure(dashboard.chain_view), "left", "right")[0]
+    assert len(quad["left"]) == 40
+
+
+def test_player_moves_chain_marker_and_readout(dashboard):
+    dashboard.chain.lambda_m = 1.15
+    result = dashboard.current.result
+    dashboard.chain_view.player.value = 120
+    t = float(result.t[120])
+    assert _spans(_figure(dashboard.trajectories), "height") == [pytest.approx(t)]
+    quad = _columns(_figure(dashboard.chain_view), "left", "right")[0]
+    np.testing.assert_allclose(quad["right"], figures.chain_data(result, 120)["x1"])
+    assert 'data-frame="120"' in dashboard.chain_view.readout.object
+    # a new run keeps the player's frame and puts the marker at that frame's time
+    dashboard.chain.seed = 3
+    assert dashboard.chain_view.player.value == 120
+    assert _spans(_figure(dashboard.trajectories), "height") == [pytest.approx(t)]
+
+
+def test_perturb_again_draws_a_new_start(dashboard):
+    first = dashboard.current.result.stretch[0].copy()
+    dashboard.controls.perturb_again.clicks += 1
+    assert dashboard.chain.seed == 1
+    np.testing.assert_allclose(
+        dashboard.current.result.stretch[0], Chain(Muscle(), seed=1).initial_stretch()
+    )
+    assert not np.allclose(first, dashboard.current.result.stretch[0])
+
+
+def test_presets_set_the_paper_cases(dashboard):
+    dashboard.chain.segments = 30
+    dashboard.apply_preset({"lambda_m": 1.15, "chi_bm": 0.0015})
+    assert (dashboard.chain.lambda_m, dashboard.muscle.chi_bm, dashboard.chain.segments) == (
+        1.15,
+        0.0015,
+        17,
+    )
+    assert dashboard.verdict == "stable"  # Fig. 6: the base material stabilises 1.15
+    assert dashboard.controls.chi_bm.value == 0.0015  # the widget follows the model
+
+
+def test_bad_settings_keep_the_session_and_say_why(dashboard, monkeypatch):
+    dashboard.chain.lambda_m = 0.85
+    shown = dashboard.status.object
+
+    def broken(chain, **kw):
+        raise RuntimeError("solver exploded")
+
+    monkeypatch.setattr(runner, "simulate", broken)
+    runner.RUNS.clear()
+    dashboard.chain.lambda_m = 0.9
+    assert dashboard.messages.visible
+    assert "solver exploded" in dashboard.messages.object
+    assert dashboard.status.object == shown  # the old, correct views stay
+    monkeypatch.setattr(runner, "simulate", simulate)
+    dashboard.chain.lambda_m = 1.15
+    assert dashboard.verdict == "splits"
+
+
+def test_solver_failure_is_reported_in_the_status(dashboard, monkeypatch):
+    def failing(chain, **kw):
+        res = simulate(chain)
+        res.success, res.message = False, "too much work"
+        return res
+
+    monkeypatch.setattr(runner, "simulate", failing)
+    runner.RUNS.clear()
+    dashboard.chain.lambda_m = 1.2
+    assert "FAILED: too much work" in dashboard.status.object
+    runner.RUNS.clear()
+
+
+class ManualExecutor:
+    """A thread pool stand-in whose jobs finish only when the test says so."""
+
+    def __init__(self):
+        self.jobs = []
+
+    def submit(self, fn, *args):
+        future = Future()
+        self.jobs.append((future, fn, args))
+        return future
+
+    def finish(self, i):
+        future, fn, args = self.jobs[i]
+        future.set_result(fn(*args))
+
+
+def test_newest_request_wins_and_loading_shows(document):
+    import panel as pn
+    from muscle_dashboard.dashboard import Dashboard
+
+    pool = ManualExecutor()
+    dash = Dashboard(executor=pool)
+    pn.Column(*dash.main()).get_root(document)
+    assert dash.verdict == "splits"  # the default lambda_M = 1.15
+
+    dash.chain.lambda_m = 1.45  # runs
+    assert dash.spinner.visible and dash.scheduler.busy
+    dash.chain.lambda_m = 1.3  # waits
+    dash.chain.lambda_m = 0.85  # replaces the waiting one
+    assert len(pool.jobs) == 1
+    pool.finish(0)  # the 1.45 run ends: stale, not shown; the 0.85 one starts
+    assert dash.verdict == "splits"
+    assert 1.45 not in _spans(_figure(dash.force_length), "height")
+    assert len(pool.jobs) == 2 and dash.spinner.visible
+    pool.finish(1)
+    assert dash.verdict == "stable"
+    assert _spans(_figure(dash.force_length), "height") == [0.85]
+    assert not dash.spinner.visible and not dash.force_length.figure.pane.loading
+    assert dash.scheduler.superseded == 2  # 1.3 never ran, 1.45 was never shown
+
+
+def test_a_stale_outcome_never_replaces_a_fresher_one():
+    delivered = []
+    sched = runner.Scheduler(delivered.append, executor=None)
+    snap = lambda i: runner.Snapshot.of(i, Muscle(), Chain())  # noqa: E731
+    sched.submit(snap)
+    sched.submit(snap)
+    assert [o.id for o in delivered] == [1, 2]
+    # an outcome for request 1 arriving late (e.g. from a slow worker) is dropped
+    sched._finish(snap(1), runner.Outcome(snap(1)))
+    assert [o.id for o in delivered] == [1, 2]
+
+
+def test_dashboard_module_has_no_physics():
+    """The app arranges muscle_core: no numerics beyond what it imports."""
+    import inspect
+
+    src = inspect.getsource(dashboard_module)
+    for forbidden in ("np.linalg", "solve_ivp", "np.gradient", "sqrt("):
+        assert forbidden not in src

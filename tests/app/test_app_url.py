@@ -1,0 +1,92 @@
+"""The URL query: a link restores the settings; a bad value is refused, visibly."""
+
+from urllib.parse import parse_qsl
+
+import pytest
+from muscle_dashboard import urlstate
+from panel.io.location import Location
+
+from muscle_core import Chain, Muscle
+
+
+@pytest.mark.parametrize(
+    ("query", "message"),
+    [
+        ({"chi_bm": "2"}, "chi_bm must be a number in [0, 1]; got 2"),
+        ({"lambda_m": "abc"}, "lambda_m must be a number in [0.4, 1.8]; got 'abc'"),
+        ({"lambda_m": "nan"}, "lambda_m must be a number in [0.4, 1.8]; got nan"),
+        ({"segments": "5000"}, "segments must be a whole number in [3, 1000]; got 5000"),
+        ({"segments": "17.5"}, "segments must be a whole number in [3, 1000]; got '17.5'"),
+        ({"curves": "hill"}, "curves must be one of sfu, degroote2016, thelen2003; got 'hill'"),
+        ({"model": ""}, "model must be one of inertial, overdamped; got ''"),
+        ({"t_end": "0"}, "t_end must be a number in (0, 100]; got 0"),
+    ],
+)
+def test_refusals_name_the_parameter_and_its_range(query, message):
+    accepted, refusals = urlstate.split_query(query)
+    assert refusals == [message]
+    assert accepted == {"Muscle": {}, "Chain": {}}
+
+
+def test_good_values_are_parsed_to_the_parameter_types():
+    accepted, refusals = urlstate.split_query(
+        {
+            "lambda_m": "1.45",
+            "segments": "20",
+            "seed": "7",
+            "curves": "thelen2003",
+            "chi_bm": "1.5e-3",
+            "unrelated": "x",
+        }
+    )
+    assert refusals == []
+    assert accepted == {
+        "Muscle": {"curves": "thelen2003", "chi_bm": 0.0015},
+        "Chain": {"lambda_m": 1.45, "segments": 20, "seed": 7},
+    }
+    assert isinstance(accepted["Chain"]["segments"], int)
+
+
+def test_sync_applies_good_values_drops_bad_ones_and_writes_the_state_back():
+    loc = Location(search="?lambda_m=0.85&chi_bm=2&segments=20&theme=dark")
+    muscle = Muscle()
+    chain = Chain(muscle)
+    refusals = urlstate.sync(loc, muscle, chain)
+    assert refusals == ["chi_bm must be a number in [0, 1]; got 2"]
+    assert (chain.lambda_m, chain.segments, muscle.chi_bm) == (0.85, 20, 0.0)
+    query = dict(parse_qsl(loc.search[1:]))
+    assert query["chi_bm"] == "0.0" and query["lambda_m"] == "0.85" and query["theme"] == "dark"
+    # later changes go to the URL
+    chain.lambda_m = 1.2
+    assert dict(parse_qsl(loc.search[1:]))["lambda_m"] == "1.2"
+
+
+def test_dashboard_from_a_link(document):
+    import panel as pn
+    from muscle_dashboard.dashboard import Dashboard
+
+    loc = Location(search="?lambda_m=1.45&chi_bm=0.0015&segments=20&curves=degroote2016&seed=4")
+    dash = Dashboard(location=loc, executor=None)
+    pn.Column(*dash.main()).get_root(document)
+    assert dash.controls.lambda_m.value == 1.45
+    assert dash.controls.segments.value == 20
+    assert dash.controls.curves.value == "degroote2016"
+    assert dash.current.result.stretch.shape[1] == 20
+    assert dash.current.result.chain.seed == 4
+    assert not dash.messages.visible
+
+
+def test_dashboard_with_a_bad_link_says_so_and_works(document):
+    import panel as pn
+    from muscle_dashboard.dashboard import Dashboard
+
+    loc = Location(search="?lambda_m=1.15&segments=-4")
+    dash = Dashboard(location=loc, executor=None)
+    pn.Column(*dash.main()).get_root(document)
+    assert dash.messages.visible
+    assert "segments must be a whole number in [3, 1000]; got -4" in dash.messages.object
+    assert dash.chain.segments == 17 and dash.verdict == "splits"
+    dash.chain.lambda_m = 0.85  # the page keeps working
+    assert dash.verdict == "stable"
+    dash.clear_messages()
+    assert not dash.messages.visible
