@@ -345,7 +345,11 @@ class LabServer:
 _TOKEN = re.compile(r'"token":"([^"]+)"')
 # Server patches that only restyle (busy spinner, stylesheets, tags) are not an answer.
 _COSMETIC_ATTRS = {"css_classes", "stylesheets", "tags", "styles", "loading", "visible"}
-_BUSY_HINT = "spin"
+# Models whose change *is* the answer, found by CSS class: the dashboard rewrites its
+# status panel (css class "status-panel") when a result is shown, and its "messages"
+# alert when a setting cannot be computed. Documents without them are answered by
+# the generic rule (last content patch of the burst); see BokehSession.set_and_wait.
+ANSWER_CSS = ("status-panel", "messages")
 
 
 class ProtocolFailure(RuntimeError):
@@ -404,8 +408,11 @@ class BokehSession:
         app_path: str = "/app",
         origin: str | None = None,
         cookies: str | None = None,
+        answer_css: tuple[str, ...] = ANSWER_CSS,
     ) -> None:
         self.base_url = base_url.rstrip("/")
+        self.answer_css = answer_css
+        self.answer_ids: set[str] = set()
         self.app_path = app_path
         self.origin = origin
         self.cookies = cookies
@@ -440,11 +447,14 @@ class BokehSession:
 
         t0 = time.perf_counter()
         headers = {"Cookie": self.cookies} if self.cookies else {}
-        page = await AsyncHTTPClient().fetch(
+        # Tornado's client queues requests beyond max_clients (default 10) and gives up
+        # on queued ones after connect_timeout: let every session's GET go out at once.
+        page = await AsyncHTTPClient(max_clients=1000).fetch(
             HTTPRequest(
                 self.base_url + self.app_path,
                 headers=headers,
                 follow_redirects=False,
+                connect_timeout=timeout,
                 request_timeout=timeout,
             ),
             raise_error=False,
@@ -467,16 +477,28 @@ class BokehSession:
         if ack is None or ack.header["msgtype"] != "ACK":
             raise ProtocolFailure(f"expected ACK, got {ack and ack.header['msgtype']}")
         await self._send("PULL-DOC-REQ", {})
-        reply = await asyncio.wait_for(self._read_message(), timeout)
+
+        async def pull_reply() -> Any:
+            # Patches the server sends before its reply are already in the pulled document.
+            while True:
+                msg = await self._read_message()
+                if msg is None or msg.header["msgtype"] != "PATCH-DOC":
+                    return msg
+
+        reply = await asyncio.wait_for(pull_reply(), timeout)
         if reply is None or reply.header["msgtype"] != "PULL-DOC-REPLY":
             raise ProtocolFailure(f"expected PULL-DOC-REPLY, got {reply and reply.header}")
         _walk_models(reply.content["doc"], self.models)
         for mid, m in self.models.items():
             a = m["attributes"]
-            if m["name"] == "Slider" and not a.get("disabled"):
+            if m["name"] == "Slider" and not a.get("disabled") and a.get("visible", True):
+                step = a.get("step", 1)  # Bokeh leaves defaults out (Slider.step = 1)
                 self.sliders.append(
-                    Slider(mid, a.get("title", ""), a["start"], a["end"], a["step"], a["value"])
+                    Slider(mid, a.get("title") or mid, a["start"], a["end"], step, a["value"])
                 )
+            classes = set(a.get("css_classes") or [])
+            if classes & set(self.answer_css):
+                self.answer_ids.add(mid)
         self._reader = asyncio.create_task(self._read_loop())
         ready = {"type": "event", "name": "document_ready", "values": {}}
         await self._send(
@@ -543,8 +565,11 @@ class BokehSession:
     ) -> Answer:
         """Change one attribute and wait for the answer.
 
-        The answer is the last non-cosmetic server patch (text, plot data, ...) of the
-        burst that follows the change: collection stops once the server has been quiet
+        If the document has answer models (``answer_css``), the answer is the first
+        server patch that changes one of them (the status panel showing the new
+        result): latency = send -> that patch. Otherwise the answer is the last
+        non-cosmetic server patch (text, plot data, ...) of the burst that follows the
+        change: collection stops once the server has been quiet
         for ``settle`` seconds after a content patch, or at ``timeout``. A change whose
         result looks the same sends no content; then the answer is Panel's busy
         indicator (css class ``loader``) going from ``spin`` back to idle after the
@@ -557,20 +582,23 @@ class BokehSession:
         sent, msgid = await self.change(model_id, attr, value)
         fut = self._acks[msgid]
         deadline = sent + timeout
-        last_content = None
+        by_model = bool(self.answer_ids)
+        last_content = None  # generic rule: last content patch of the burst
+        answer_at = None  # answer-model rule: the patch that changed the answer model
         first_event = None
         idle = None
         n_content = 0
-        while True:
+        while answer_at is None:
             now = time.perf_counter()
             if now >= deadline:
                 break
-            wait = deadline - now if last_content is None else min(settle, deadline - now)
+            settling = last_content is not None and not by_model
+            wait = min(settle, deadline - now) if settling else deadline - now
             try:
                 t, events = await asyncio.wait_for(self._events.get(), wait)
             except TimeoutError:
-                if last_content is not None:
-                    break
+                if settling:
+                    answer_at = last_content
                 continue
             if self.trace is not None:
                 self.trace.append((t - sent, events))
@@ -580,21 +608,26 @@ class BokehSession:
             if content:
                 n_content += len(content)
                 last_content = t
+            ids = {(e.get("model") or {}).get("id") for e in content}
+            if by_model and ids & self.answer_ids:
+                answer_at = t
             for e in events:
                 # Idle after the server acknowledged the change: it has processed it.
                 # (No spin need be seen: the indicator may still spin from the last one.)
                 if self.busy_state(e) is False and fut.done():
                     idle = t - sent
-            if idle is not None and last_content is None:
+            if idle is not None and last_content is None and not by_model:
                 break  # processed, nothing visible changed
+        if answer_at is None and not by_model and last_content is not None:
+            answer_at = last_content  # timed out while settling
         acknowledged = fut.done() and not fut.cancelled() and fut.exception() is None
         self._acks.pop(msgid, None)
         return Answer(
-            latency=None if last_content is None else last_content - sent,
+            latency=None if answer_at is None else answer_at - sent,
             acknowledged=acknowledged,
             content_events=n_content,
             first_event=first_event,
-            idle=idle,
+            idle=None if by_model else idle,
         )
 
     @staticmethod

@@ -138,7 +138,7 @@ async def _concurrent(server, sessions, duration, think, settle, timeout, seed):
     await _warm_up(server)
     clients = [BokehSession(server.base_url, origin=server.origin) for _ in range(sessions)]
     t_open = time.perf_counter()
-    await asyncio.gather(*(c.open(timeout=120) for c in clients))
+    await asyncio.gather(*(c.open(timeout=300) for c in clients))
     open_wall = time.perf_counter() - t_open
     records: list[dict[str, Any]] = []
 
@@ -171,7 +171,6 @@ async def _concurrent(server, sessions, duration, think, settle, timeout, seed):
         await c.close()
     lat = [r["latency"] for r in records if r["latency"] is not None]
     answered = sum(r["answer"] != "none" for r in records)
-    first = [r["first_event"] for r in records if r["answer"] == "content"]
     idle = [r["idle"] for r in records if r["answer"] == "idle"]
     per_session = np.bincount([r["session"] for r in records], minlength=sessions)
     return {
@@ -179,8 +178,13 @@ async def _concurrent(server, sessions, duration, think, settle, timeout, seed):
         "duration_s": duration,
         "think_s": list(think),
         "settle_s": settle,
+        "answer_rule": (
+            f"change of a model with css class {'/'.join(clients[0].answer_css)}"
+            if clients[0].answer_ids
+            else "last content patch of the burst"
+        ),
         "answer_timeout_s": timeout,
-        "sliders": sorted({r["slider"] for r in records}),
+        "sliders_per_session": len(clients[0].sliders),
         "open_all_wall_s": _r(open_wall),
         "open_s_p50": _r(percentile([c.open_seconds for c in clients], 50)),
         "open_s_max": _r(max(c.open_seconds for c in clients)),
@@ -197,8 +201,6 @@ async def _concurrent(server, sessions, duration, think, settle, timeout, seed):
         "latency_s_p95": _r(percentile(lat, 95)),
         "latency_s_p99": _r(percentile(lat, 99)),
         "latency_s_max": _r(max(lat) if lat else None),
-        "first_patch_s_p50": _r(percentile(first, 50)),
-        "first_patch_s_p95": _r(percentile(first, 95)),
         # Unchanged result: no content to send; answered when Panel's busy indicator
         # returned to idle. That indicator is server-wide (panel.state.busy), so this
         # is the wait for the whole server to be idle, not this update's latency.
@@ -219,14 +221,14 @@ async def _churn(server, sessions, wave, settle, cleanup_timeout, seed):
     rng = np.random.default_rng(seed)
     # Warm-up: imports, first documents, the allocator's first arenas.
     await _warm_up(server)
-    for _ in range(2):
-        await _churn_wave(server, wave, rng, settle)
+    await _churn_wave(server, wave, rng, settle)
     warm = await asyncio.to_thread(server.wait_sessions, 0, cleanup_timeout)
     rss_before = server.rss_bytes()
     trajectory = [(0, round(rss_before / MB, 1))]
     done = 0
     failures = 0
     t0 = time.perf_counter()
+    t0_wall = time.time()
     with Sampler(server) as sampler:
         while done < sessions:
             n = min(wave, sessions - done)
@@ -234,11 +236,7 @@ async def _churn(server, sessions, wave, settle, cleanup_timeout, seed):
             done += n
             trajectory.append((done, round(server.rss_bytes() / MB, 1)))
         churn_wall = time.perf_counter() - t0
-        peak_count = max(
-            (json.loads(line)["sessions"] for line in server.probe_file.read_text().splitlines()
-             if '"app"' in line),
-            default=None,
-        )  # fmt: skip
+        peak_count = _peak_sessions(server, since=t0_wall)
         t_clean = time.perf_counter()
         after = await asyncio.to_thread(server.wait_sessions, 0, cleanup_timeout)
         cleanup_wait = time.perf_counter() - t_clean
@@ -262,6 +260,31 @@ async def _churn(server, sessions, wave, settle, cleanup_timeout, seed):
         "rss_growth_within_50mb": growth <= 50,
         "rss_by_sessions_done_mb": trajectory,
     }
+
+
+def _peak_sessions(server: LabServer, since: float) -> int | None:
+    """Largest session count of /app the server reported since `since` (epoch s)."""
+    counts = []
+    for line in server.probe_file.read_text(encoding="utf-8").splitlines():
+        rec = json.loads(line)
+        if rec.get("app") == "/app" and rec["time"] >= since:
+            counts.append(rec["sessions"])
+    return max(counts, default=None)
+
+
+async def _churn_rounds(server, rounds, **kw):
+    """The churn `rounds` times on one server: the first is the bar, later ones show
+    whether memory keeps growing (a leak) or stays at the first round's high-water mark."""
+    first = await _churn(server, **kw)
+    later = []
+    for i in range(1, rounds):
+        kw["seed"] = kw.get("seed", 0) + 1000 * i
+        r = await _churn(server, **kw)
+        keys = ("rss_before_mb", "rss_after_mb", "rss_growth_mb", "cleaned_up")
+        keys += ("failed_sessions", "peak_session_count")
+        later.append({k: r[k] for k in keys})
+    first["later_rounds"] = later
+    return first
 
 
 async def _churn_wave(server, n, rng, settle) -> int:
@@ -378,6 +401,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--settle", type=float, default=0.25)
     p.add_argument("--timeout", type=float, default=30.0, help="seconds an answer may take")
     p.add_argument("--wave", type=int, default=10)
+    p.add_argument("--rounds", type=int, default=1, help="churn repeated on one server")
     p.add_argument("--clients", type=int, default=5)
     p.add_argument("--cleanup-timeout", type=float, default=90.0)
     p.add_argument("--seed", type=int, default=0)
@@ -417,7 +441,8 @@ def main(argv: list[str] | None = None) -> int:
             ok &= doc["result"]["all_answered"]
         elif name == "churn":
             scenario = partial(
-                _churn,
+                _churn_rounds,
+                rounds=a.rounds,
                 sessions=a.sessions or 200,
                 wave=a.wave,
                 settle=a.settle,
@@ -427,6 +452,7 @@ def main(argv: list[str] | None = None) -> int:
             doc = _run(name, scenario, env, out(name))
             r = doc["result"]
             ok &= r["cleaned_up"] and r["rss_growth_within_50mb"] and r["failed_sessions"] == 0
+            ok &= all(x["cleaned_up"] and x["failed_sessions"] == 0 for x in r["later_rounds"])
         else:
             scenario = partial(
                 _disconnect, clients=a.clients, cleanup_timeout=a.cleanup_timeout, seed=a.seed
