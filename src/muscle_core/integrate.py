@@ -19,13 +19,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cached_property
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.integrate import solve_ivp
-from scipy.linalg.lapack import dgbtrf, dgbtrs
-from scipy.sparse import csc_matrix
+
+if TYPE_CHECKING:
+    from scipy.sparse import csc_matrix
 
 __all__ = [
     "DENSE_TEMPLATE_MAX",
@@ -74,6 +74,8 @@ class BandLayout:
     @cached_property
     def pattern(self) -> csc_matrix:
         """Every band entry as a structural non-zero, CSC with sorted indices."""
+        from scipy.sparse import csc_matrix
+
         rows, cols, _ = self.index
         p = csc_matrix((np.ones(rows.size), (rows, cols)), shape=(self.size, self.size))
         p.sort_indices()
@@ -84,6 +86,8 @@ class BandLayout:
         return ab.T.ravel()[self.index[2]]
 
     def sparse(self, ab: Array) -> csc_matrix:
+        from scipy.sparse import csc_matrix
+
         p = self.pattern
         return csc_matrix((self.csc_data(ab), p.indices, p.indptr), shape=p.shape)
 
@@ -169,6 +173,8 @@ def _cvode(rhs, jac, layout, t_eval, y0, rtol, atol, max_steps):
         )
         name = "cvode-band"
     else:
+        from scipy.linalg.lapack import dgbtrf, dgbtrs
+
         state: dict[str, object] = {}
 
         def psetup(t, y, yp, jok, jnew, gamma):
@@ -206,6 +212,8 @@ def _cvode(rhs, jac, layout, t_eval, y0, rtol, atol, max_steps):
 
 
 def _scipy(rhs, jac, layout, method, t_eval, y0, rtol, atol):
+    from scipy.integrate import solve_ivp  # heavy import, only for the peers
+
     name = {"bdf": "BDF", "radau": "Radau", "lsoda": "LSODA"}[method]
     kw: dict[str, object]
     if method == "lsoda":

@@ -18,7 +18,6 @@ from functools import cached_property
 import numpy as np
 import param
 from numpy.typing import ArrayLike, NDArray
-from scipy.optimize import brentq, minimize_scalar
 
 from .curves import FAMILIES, CurveFamily, StackedPiecewise, get_family
 from .material import LAME_CONVENTIONS, NeoHookean
@@ -164,6 +163,8 @@ class Muscle(param.Parameterized):
         if b[k] <= 0.0:
             return CriticalChi(0.0, None, below)
         left, right = grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)]
+        from scipy.optimize import minimize_scalar
+
         res = minimize_scalar(
             lambda x: -float(bound(x)),
             bounds=(left, right),
@@ -263,6 +264,8 @@ class CriticalChi:
 
 def _negative_intervals(slope, lo: float, hi: float) -> list[tuple[float, float]]:
     """Maximal sub-intervals of [lo, hi] where ``slope`` < 0, edges refined by brentq."""
+    from scipy.optimize import brentq
+
     x = np.linspace(lo, hi, _SCAN_POINTS)
     neg = slope(x) < 0.0
     if not neg.any():

@@ -17,7 +17,6 @@ import time
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.integrate import solve_ivp
 
 from .chain import Chain, SimulationResult
 from .muscle import HillForce
@@ -89,6 +88,8 @@ def simulate_overdamped(
     chain: Chain, *, rtol: float = 1e-6, atol: float = 1e-9
 ) -> SimulationResult:
     """Integrate the overdamped chain with RK45 from the same start as the inertial one."""
+    from scipy.integrate import solve_ivp
+
     model = OverdampedChain(chain)
     t_eval = np.linspace(0.0, chain.t_end, chain.frames)
     lam0 = chain.initial_stretch()
