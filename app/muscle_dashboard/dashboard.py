@@ -87,6 +87,8 @@ class Dashboard(pn.viewable.Viewer):
         self._dismiss.on_click(self.clear_messages)
         self.messages.param.watch(lambda e: setattr(self._dismiss, "visible", e.new), "visible")
         refusals = urlstate.sync(location, self.muscle, self.chain) if location else []
+        if location is not None and self._doc is not None and self._doc.session_context:
+            pn.state.onload(partial(urlstate.rewrite, location, self.muscle, self.chain))
 
         self.scheduler = Scheduler(
             self._deliver,

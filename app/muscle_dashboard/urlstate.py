@@ -20,7 +20,7 @@ from muscle_core.chain import Chain
 from muscle_core.muscle import Muscle
 from muscle_core.validation import coerce
 
-__all__ = ["URL_FIELDS", "DashboardLimits", "parse", "split_query", "sync"]
+__all__ = ["URL_FIELDS", "DashboardLimits", "parse", "rewrite", "split_query", "sync"]
 
 
 class DashboardLimits(param.Parameterized):
@@ -105,3 +105,18 @@ def sync(location: Any, muscle: Muscle, chain: Chain) -> list[str]:
         }
         location.sync(owner, mapping)
     return refusals
+
+
+def rewrite(location: Any, muscle: Muscle, chain: Chain) -> None:
+    """Put the current settings in the URL (other query keys stay).
+
+    At page load the browser sends its own address to the server, bad values included;
+    called once the page has loaded, this shows the settings actually in use.
+    """
+    query = raw_query(location.search or "")
+    for name, (cls, pname) in URL_FIELDS.items():
+        owner = muscle if cls is Muscle else chain
+        query[name] = str(getattr(owner, pname))
+    clean = "?" + urlencode(query)
+    if clean != location.search:
+        location.search = clean

@@ -1,0 +1,127 @@
+"""The dashboard in a real browser against a real server (``panel serve app``)."""
+
+from __future__ import annotations
+
+import re
+
+import pytest
+
+pytestmark = pytest.mark.browser
+
+# Largest real part of each data source that has a 're' column (the spectrum's points).
+MAX_RE = """() => {
+  const out = [];
+  for (const doc of Bokeh.documents) {
+    const models = doc._all_models ? [...doc._all_models.values()] : [...doc.all_models];
+    for (const m of models) {
+      const d = m.data;
+      if (!d) continue;
+      const re = d instanceof Map ? d.get('re') : d['re'];
+      if (re && re.length) out.push(Math.max(...Array.from(re)));
+    }
+  }
+  return out.length ? Math.max(...out) : null;
+}"""
+
+TITLES = """() => {
+  const out = [];
+  for (const doc of Bokeh.documents) {
+    const models = doc._all_models ? [...doc._all_models.values()] : [...doc.all_models];
+    for (const m of models)
+      if (m.type === 'Title' || m.constructor.name === 'Title') out.push(m.text);
+  }
+  return out;
+}"""
+
+
+def open_page(page, url):
+    page.goto(url)
+    page.wait_for_selector(".status[data-verdict]")
+    page.wait_for_function("() => window.Bokeh && Bokeh.documents.length > 0")
+
+
+def verdict(page):
+    return page.locator(".status").first.get_attribute("data-verdict")
+
+
+def wait_verdict(page, word):
+    page.wait_for_selector(f'.status[data-verdict="{word}"]')
+
+
+def type_into(page, control, value):
+    box = page.locator(f".ctl-{control} input.bk-input").first
+    box.fill(str(value))
+    box.press("Enter")
+
+
+def test_page_loads_without_console_errors(page, server):
+    open_page(page, server)
+    page.wait_for_timeout(1500)  # let late resources and callbacks finish
+    assert page.console_errors == []
+    assert verdict(page) == "splits"  # the default lambda_M = 1.15 lies on the dip
+    assert page.locator("text=Force-length").count() >= 1
+
+
+def test_lambda_m_from_085_to_115_splits_and_changes_the_spectrum(page, server):
+    open_page(page, server + "?lambda_m=0.85")
+    wait_verdict(page, "stable")
+    before = page.evaluate(MAX_RE)
+    # no eigenvalue in the unstable half-plane (the undamped ones sit on Re = 0)
+    assert before <= 0
+    type_into(page, "lambda_m", 1.15)
+    wait_verdict(page, "splits")
+    page.wait_for_function(f"() => ({MAX_RE})() > 0")
+    after = page.evaluate(MAX_RE)
+    assert after > 0 and after != before
+    assert "λ_M = 1.15" in " ".join(page.evaluate(TITLES))
+    assert page.console_errors == []
+
+
+def test_player_advances_frames(page, server):
+    open_page(page, server)
+    frame = page.locator(".time-readout [data-frame]").first
+    assert frame.get_attribute("data-frame") == "0"
+    page.locator(".bk-panel-models-widgets-Player button.play").first.click()
+    page.wait_for_function(
+        """() => { const q = (n) => { const s = [n]; while (s.length) { const x = s.pop();
+            if (x.querySelector) { const f = x.querySelector('[data-frame]'); if (f) return f; }
+            for (const c of (x.children || [])) s.push(c); if (x.shadowRoot) s.push(x.shadowRoot); }
+            return null; };
+          const f = q(document.body); return f && Number(f.dataset.frame) >= 5; }""",
+        timeout=60_000,
+    )
+    page.locator(".bk-panel-models-widgets-Player button.pause").first.click()
+    page.wait_for_timeout(1000)
+    stopped = int(frame.get_attribute("data-frame"))
+    page.wait_for_timeout(1500)
+    assert int(frame.get_attribute("data-frame")) == stopped
+    time_text = frame.inner_text()
+    assert re.search(r"t = \d+\.\d\d s of 6 s", time_text)
+    assert page.console_errors == []
+
+
+def test_a_link_restores_the_settings(page, server):
+    open_page(page, server + "?lambda_m=1.45&chi_bm=0.0015&segments=20&curves=degroote2016&seed=3")
+    wait_verdict(page, "stable")
+    assert page.locator(".ctl-lambda_m input.bk-input").first.input_value() == "1.450"
+    assert page.locator(".ctl-chi_bm input.bk-input").first.input_value() == "0.00150"
+    assert page.locator(".ctl-segments input.bk-input").first.input_value() == "20"
+    assert page.locator(".ctl-seed input.bk-input").first.input_value() == "3"
+    assert page.locator(".ctl-curves select").first.input_value() == "degroote2016"
+    titles = " ".join(page.evaluate(TITLES))
+    assert "N = 20" in titles and "degroote2016" in titles
+    # the URL keeps describing the view
+    assert "lambda_m=1.45" in page.url and "segments=20" in page.url
+    assert page.console_errors == []
+
+
+def test_a_bad_url_parameter_shows_a_message_and_the_page_works(page, server):
+    open_page(page, server + "?chi_bm=2&lambda_m=0.85")
+    text = page.get_by_text("chi_bm must be a number in [0, 1]; got 2")
+    text.wait_for(state="visible")
+    assert page.locator(".messages").first.is_visible()
+    wait_verdict(page, "stable")  # lambda_m=0.85 was applied, chi_bm kept its default
+    assert "chi_bm=2" not in page.url
+    type_into(page, "lambda_m", 1.15)
+    wait_verdict(page, "splits")
+    assert page.console_errors == []
