@@ -182,7 +182,8 @@ class ModelControls(pn.viewable.Viewer):
             self.model,
             self.perturbation,
             self.t_end,
-            pn.Row(self.seed, self.perturb_again),
+            self.seed,
+            self.perturb_again,
             sizing_mode="stretch_width",
         )
         return pn.Column(

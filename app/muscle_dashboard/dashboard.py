@@ -15,7 +15,7 @@ import logging
 import time
 from collections.abc import Callable
 from concurrent.futures import Executor, Future
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
 from functools import partial
 from typing import Any
 
@@ -209,8 +209,26 @@ class Dashboard(pn.viewable.Viewer):
             self.status,
         ]
 
+    def _documents(self) -> set[Any]:
+        figs = (self.force_length, self.spectrum, self.trajectories, self.chain_view)
+        return {
+            f.document
+            for view in figs
+            for f in view.figure.bokeh_figures()
+            if f.document is not None
+        }
+
     def _deliver(self, out: Outcome) -> None:
         """Show one outcome (on the event loop; only the newest request's)."""
+        with ExitStack() as stack:
+            # one batch of browser events and one recompute of Bokeh's model graph for
+            # the whole update, instead of one per figure (a full walk of every model
+            # on the page each time: half the update time before this)
+            for doc in self._documents():
+                stack.enter_context(pn.io.hold(doc, freeze=True))
+            self._show(out)
+
+    def _show(self, out: Outcome) -> None:
         try:
             if out.error or out.result is None:
                 self.show_messages([f"could not compute these settings: {out.error}"])
@@ -344,19 +362,17 @@ class Dashboard(pn.viewable.Viewer):
 
     def main(self) -> list[Any]:
         def card(title: str, *objs: Any, **kw: Any) -> pn.Card:
+            opts = {"sizing_mode": "stretch_width", "margin": (6, 6), **kw}
             return pn.Card(
-                *objs,
-                title=title,
-                collapsible=False,
-                sizing_mode="stretch_width",
-                header_css_classes=["view-title"],
-                margin=(6, 6),
-                **kw,
+                *objs, title=title, collapsible=False, header_css_classes=["view-title"], **opts
             )
 
         live_tab = pn.Column(
             pn.Row(
-                card("(e) Status", self.status, explain(text.STATUS), width_policy="max"),
+                # the verdict needs less room than the curve and its legend
+                card(
+                    "(e) Status", self.status, explain(text.STATUS), width=560, sizing_mode="fixed"
+                ),
                 card("(a) Force-length", self.force_length),
                 sizing_mode="stretch_width",
             ),

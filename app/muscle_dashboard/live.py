@@ -108,7 +108,12 @@ def install() -> None:
 
     bokeh_element.dtype_fix_hook = _glyph_dtype_fix
     opts = [getattr(hv.opts, name)(framewise=True) for name in _ELEMENTS]
-    hv.opts.defaults(hv.opts.Overlay(hooks=[_sync_overlay]), *opts, backend="bokeh")
+    # fontscale: axis labels, ticks, titles and legends readable on a projector
+    hv.opts.defaults(
+        hv.opts.Overlay(hooks=[_sync_overlay], fontscale=1.15, fontsize={"title": 11}),
+        *opts,
+        backend="bokeh",
+    )
     _installed = True
 
 

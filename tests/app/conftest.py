@@ -24,5 +24,6 @@ def dashboard(document):
     from muscle_dashboard.dashboard import Dashboard
 
     dash = Dashboard(executor=None)
-    pn.Column(*dash.sidebar(), *dash.main()).get_root(document)
+    # in the document, as served: updates then go through pn.io.hold and Bokeh's freeze
+    document.add_root(pn.Column(*dash.sidebar(), *dash.main()).get_root(document))
     return dash

@@ -1,0 +1,84 @@
+"""Take the README screenshot: ``python tests/ui/take_screenshot.py [docs/screenshot.png]``.
+
+Serves the app on a free port, opens it in Debian's Chromium at lambda_M = 1.15 (on the
+dip), moves the player to t = 3 s, where the chain has split, and saves the page.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+ARGS = [
+    "--no-sandbox",
+    "--headless",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+]
+
+
+def main(out: str = "docs/screenshot.png", width: int = 1600, height: int = 1860) -> None:
+    import requests
+    from playwright.sync_api import sync_playwright
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "panel",
+            "serve",
+            "app",
+            "--port",
+            str(port),
+            "--address",
+            "127.0.0.1",
+            "--allow-websocket-origin",
+            f"127.0.0.1:{port}",
+        ],
+        cwd=ROOT,
+        start_new_session=True,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    url = f"http://127.0.0.1:{port}/app?lambda_m=1.15"
+    try:
+        for _ in range(240):
+            try:
+                if requests.get(url, timeout=30).status_code == 200:
+                    break
+            except requests.RequestException:
+                time.sleep(0.5)
+        with sync_playwright() as p:
+            browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=ARGS)
+            page = browser.new_page(viewport={"width": width, "height": height})
+            page.goto(url)
+            page.wait_for_selector('.status[data-verdict="splits"]', timeout=120_000)
+            # the player's slider: frame 100 of 201 is t = 3 s
+            slider = page.locator(".bk-panel-models-widgets-Player input[type=range]").first
+            slider.evaluate("(el) => { el.value = 100; el.dispatchEvent(new Event('input')); }")
+            page.wait_for_selector('[data-frame="100"]', timeout=60_000)
+            page.wait_for_timeout(2500)
+            target = ROOT / out
+            target.parent.mkdir(parents=True, exist_ok=True)
+            page.screenshot(path=str(target))
+            browser.close()
+        print(f"wrote {target}")
+    finally:
+        os.killpg(proc.pid, signal.SIGTERM)
+        proc.wait(timeout=20)
+
+
+if __name__ == "__main__":
+    main(*sys.argv[1:2])
