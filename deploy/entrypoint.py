@@ -11,7 +11,8 @@ Environment variables
 PANEL_PORT                     port to listen on (default 5006)
 PANEL_ADDRESS                  address to bind (default 0.0.0.0)
 PANEL_ALLOW_WEBSOCKET_ORIGIN   comma-separated host[:port] list that may open the
-                               websocket (default localhost:5006); ``*`` is refused
+                               websocket (default localhost:5006); ``*`` is refused;
+                               host:443 also admits the port-less https://host
 PANEL_NUM_PROCS                worker processes (default 1; 0 = one per core)
 PANEL_NUM_THREADS              threads per process that run callbacks (default 4;
                                0 = Python's default pool size; empty = no pool)
@@ -164,7 +165,10 @@ def _origins(env: Mapping[str, str]) -> tuple[str, ...]:
             port = int(host.rsplit(":", 1)[1])
             if not 1 <= port <= 65535:
                 raise ConfigError(f"{name}={raw!r}: port {port} is not in [1, 65535]")
-    return hosts
+    # Browsers leave the default port out of the Origin header, and Bokeh compares a
+    # port-less origin as host:80; so host:443 alone would refuse https://host.
+    extra = [h[: -len(":443")] for h in hosts if h.endswith(":443")]
+    return tuple(dict.fromkeys([*hosts, *extra]))
 
 
 def _prefix(env: Mapping[str, str]) -> str:

@@ -55,6 +55,7 @@ def test_every_setting_reaches_its_flag(entrypoint):
         "lab.example.org:443",
         "10.0.0.5:8080",
     ]
+
     assert _flag(cmd, "--num-procs") == ["3"] and "--num-threads" not in cmd
     assert _flag(cmd, "--session-token-expiration") == ["60"]
     assert _flag(cmd, "--check-unused-sessions") == ["1000"]
@@ -62,6 +63,15 @@ def test_every_setting_reaches_its_flag(entrypoint):
     assert _flag(cmd, "--prefix") == ["/muscle"]
     assert "--use-xheaders" in cmd and _flag(cmd, "--log-level") == ["warning"]
     assert cmd[-1] == "--admin"
+
+
+def test_https_origin_with_port_443_admits_the_browsers_portless_origin(entrypoint):
+    from bokeh.server.util import check_allowlist, create_hosts_allowlist
+
+    cmd = _cmd(entrypoint, {"PANEL_ALLOW_WEBSOCKET_ORIGIN": "lab.example.org:443"})
+    allowed = create_hosts_allowlist(_flag(cmd, "--allow-websocket-origin"), 5006)
+    assert check_allowlist("lab.example.org", allowed)  # Origin: https://lab.example.org
+    assert not check_allowlist("evil.example.org", allowed)
 
 
 @pytest.mark.parametrize(
