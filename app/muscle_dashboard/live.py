@@ -30,7 +30,8 @@ from typing import Any
 
 import holoviews as hv
 import panel as pn
-from bokeh.models import GlyphRenderer
+from bokeh.core.properties import value
+from bokeh.models import GlyphRenderer, Legend
 
 __all__ = ["LiveFigure", "install", "subplots"]
 
@@ -62,9 +63,9 @@ def _glyph_dtype_fix(plot: Any, element: Any) -> None:
         if not isinstance(renderer, GlyphRenderer):
             continue
         data = renderer.data_source.data
-        for key, value in list(data.items()):
-            if getattr(value, "dtype", None) is not None and value.dtype.kind == "U":
-                data[key] = value.tolist()
+        for key, column in list(data.items()):
+            if getattr(column, "dtype", None) is not None and column.dtype.kind == "U":
+                data[key] = column.tolist()
 
 
 def _sync_overlay(plot: Any, element: Any) -> None:
@@ -126,12 +127,21 @@ class LiveFigure:
 
     The first object fixes the kind of figure; later ones must be of the same kind
     (an Overlay stays an Overlay). ``current`` is the object on screen.
+
+    Layers are matched to the figure's existing glyphs by position: the k-th labelled
+    Curve of the new overlay updates the k-th labelled Curve already drawn. HoloViews
+    matches by (type, group, label) instead, and the figures' labels carry numbers
+    (e.g. the spectrum's "max Re = 1.4 1/s"), so every update would add new glyphs and
+    hide the old ones, without bound. Each layer is therefore relabelled to the label
+    its slot was created with, and the legend is given the true labels afterwards.
     """
 
     def __init__(self, initial: Any, **pane_params: Any) -> None:
         install()
         self.current = initial
-        self.pipe = hv.streams.Pipe(data=initial)
+        self._slots: dict[tuple[str, bool, int], tuple[str, str]] = {}
+        self._true_labels: dict[int, str] = {}
+        self.pipe = hv.streams.Pipe(data=self._stabilise(initial))
         self.dmap = hv.DynamicMap(_identity, streams=[self.pipe])
         self.pane = pn.pane.HoloViews(self.dmap, **pane_params)
 
@@ -139,7 +149,43 @@ class LiveFigure:
         if obj is self.current:
             return
         self.current = obj
-        self.pipe.send(obj)
+        self.pipe.send(self._stabilise(obj))
+        self._fix_legends()
+
+    def _stabilise(self, obj: Any) -> Any:
+        """``obj`` with every layer relabelled to its slot's first label."""
+        if not isinstance(obj, hv.Overlay):
+            return obj
+        seen: dict[tuple[str, bool], int] = {}
+        layers, true_labels = [], {}
+        for el in obj.values():
+            kind = (type(el).__name__, bool(el.label))
+            k = seen.get(kind, 0)
+            seen[kind] = k + 1
+            slot = (*kind, k)
+            group, label = self._slots.setdefault(slot, (el.group, el.label))
+            if (el.group, el.label) != (group, label):
+                true = el.label
+                el = el.relabel(label=label, group=group)
+                true_labels[id(el)] = true
+            layers.append(el)
+        self._true_labels = true_labels
+        return obj.clone(layers) if true_labels else obj
+
+    def _fix_legends(self) -> None:
+        if not self._true_labels:
+            return
+        for plot, _ in self.pane._plots.values():
+            legends = plot.state.select(type=Legend)
+            for sub in getattr(plot, "subplots", {}).values():
+                true = self._true_labels.get(id(getattr(sub, "current_frame", None)))
+                renderer = getattr(sub, "handles", {}).get("glyph_renderer")
+                if true is None or renderer is None:
+                    continue
+                for legend in legends:
+                    for item in legend.items:
+                        if renderer in item.renderers:
+                            item.label = value(true)
 
     def bokeh_figures(self) -> list[Any]:
         """The live Bokeh figures (one per rendered document), for tests and benchmarks."""

@@ -75,3 +75,44 @@ def test_player_frame_patch_matches_fresh_chain_render(document, frame):
     fresh = _fresh(figures.chain_element(data) * figures.chain_masses(data))
     assert summary(live) == summary(fresh)
     assert f'data-frame="{frame}"' in view.readout.object
+
+
+def test_many_updates_reuse_the_glyphs_and_keep_the_legend_true(document):
+    # the spectrum's legend labels carry the growth rates: they change every time
+    objs = [
+        figures.spectrum(Chain(Muscle(chi_bm=chi), lambda_m=lam, segments=17))
+        for lam, chi in (
+            (1.15, 0),
+            (0.85, 0),
+            (1.2, 0.0005),
+            (1.45, 0),
+            (1.0, 0.002),
+            (1.3, 0),
+            (0.9, 0.001),
+            (1.25, 0),
+        )
+    ]
+    fig = LiveFigure(objs[0])
+    fig.pane.get_root(document)
+    (live,) = fig.bokeh_figures()
+    count = len(live.renderers)
+    for obj in objs[1:]:
+        fig.show(obj)
+        assert len(live.renderers) == count  # no glyph added, none left behind hidden
+        assert summary(live) == summary(_fresh(obj))
+
+
+def test_force_length_slots_are_reused_when_chi_changes(document):
+    objs = [figures.force_length(Muscle(chi_bm=chi), 1.15) for chi in (0, 1e-4, 2e-4, 0, 3e-4)]
+    fig = LiveFigure(objs[0])
+    fig.pane.get_root(document)
+    (live,) = fig.bokeh_figures()
+    for obj in objs[1:]:
+        fig.show(obj)
+        assert summary(live) == summary(_fresh(obj))
+    # a new dip interval may need a new slot once; going through the same states again
+    # must not add any
+    count = len(live.renderers)
+    for obj in objs:
+        fig.show(obj)
+    assert len(live.renderers) == count
