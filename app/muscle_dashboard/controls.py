@@ -11,6 +11,7 @@ interactive (:class:`~muscle_dashboard.urlstate.DashboardLimits`).
 from __future__ import annotations
 
 from collections.abc import Callable
+from functools import partial
 from typing import Any
 
 import panel as pn
@@ -26,8 +27,9 @@ __all__ = ["ModelControls", "PRESETS", "Presets"]
 _W = pn.widgets
 
 
-def _bounds(p: param.Number) -> tuple[float, float]:
-    lo, hi = p.bounds
+def _bounds(p: param.Parameter) -> tuple[float, float]:
+    lo, hi = p.bounds or (None, None)
+    assert lo is not None and hi is not None
     return float(lo), float(hi)
 
 
@@ -212,8 +214,11 @@ class Presets(pn.viewable.Viewer):
         self.buttons = []
         for label, (settings, fig) in PRESETS.items():
             b = _W.Button(label=label, color="light", sizing_mode="stretch_width")
-            b.on_click(lambda _e, s=settings, f=fig: self._apply(dict(s), f))
+            b.on_click(partial(self._clicked, settings, fig))
             self.buttons.append(b)
+
+    def _clicked(self, settings: dict[str, Any], figure: str | None, _event: Any) -> None:
+        self._apply(dict(settings), figure)
 
     def __panel__(self) -> pn.viewable.Viewable:
         return pn.Card(

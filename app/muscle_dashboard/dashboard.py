@@ -233,10 +233,10 @@ class Dashboard(pn.viewable.Viewer):
             if out.error or out.result is None:
                 self.show_messages([f"could not compute these settings: {out.error}"])
                 return
-            self.force_length.show(out.force_length)
-            self.spectrum.show(out.spectrum)
+            self.force_length.update(out.force_length)
+            self.spectrum.update(out.spectrum)
             if out.trajectories is not None:
-                self.trajectories.show(out.trajectories)
+                self.trajectories.update(out.trajectories)
                 self.chain_view.set_run(out.result)
                 self.trajectories.mark(self.chain_view.time)
                 self.figures_download.visible = False
@@ -271,7 +271,7 @@ class Dashboard(pn.viewable.Viewer):
                 target = self.muscle if name in MUSCLE_FIELDS else self.chain
                 setattr(target, name, value)
         if figure is not None:
-            self.paper.show(figure)
+            self.paper.open_figure(figure)
 
     def show_messages(self, lines: list[str]) -> None:
         if not lines:
@@ -390,9 +390,13 @@ class Dashboard(pn.viewable.Viewer):
             dynamic=False,
             sizing_mode="stretch_width",
         )
-        tabs.param.watch(lambda e: e.new == 1 and self.paper.ensure_started(), "active")
+        tabs.param.watch(self._on_tab, "active")
         self.tabs = tabs
         return [pn.Row(self.messages, self._dismiss, sizing_mode="stretch_width"), tabs]
+
+    def _on_tab(self, event: Any) -> None:
+        if event.new == 1:
+            self.paper.ensure_started()
 
     def template(self) -> pn.template.BootstrapTemplate:
         sidebar = self.sidebar()
@@ -433,12 +437,12 @@ class PaperFigures(pn.viewable.Viewer):
         self.refresh = pn.widgets.Button(label="Recompute with the current settings")
         self.pane = pn.pane.Bokeh(None, sizing_mode="stretch_width", min_height=420)
         self.caption = pn.pane.HTML("", styles={"font-size": "1.1em"})
-        self.choice.param.watch(lambda e: self.show(e.new), "value")
-        self.refresh.on_click(lambda _e: self.show(self.choice.value))
+        self.choice.param.watch(lambda e: self.open_figure(e.new), "value")
+        self.refresh.on_click(lambda _e: self.open_figure(self.choice.value))
         self._latest = 0
         self._started = False
 
-    def show(self, figure: str) -> None:
+    def open_figure(self, figure: str) -> None:
         """Compute ``figure`` for the current settings in the background, then show it."""
         self._started = True
         if self.choice.value != figure:
@@ -478,7 +482,7 @@ class PaperFigures(pn.viewable.Viewer):
         """Compute the first figure when the tab is first opened (not for every page)."""
         if not self._started:
             self._started = True
-            self.show(self.choice.value)
+            self.open_figure(self.choice.value)
 
     def __panel__(self) -> pn.viewable.Viewable:
         return pn.Column(

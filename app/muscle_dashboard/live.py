@@ -31,7 +31,8 @@ from typing import Any
 import holoviews as hv
 import panel as pn
 from bokeh.core.properties import value
-from bokeh.models import GlyphRenderer, Legend
+from bokeh.models.annotations import Legend
+from bokeh.models.renderers import GlyphRenderer
 
 __all__ = ["LiveFigure", "install", "subplots"]
 
@@ -62,7 +63,7 @@ def _glyph_dtype_fix(plot: Any, element: Any) -> None:
     for renderer in renderers:
         if not isinstance(renderer, GlyphRenderer):
             continue
-        data = renderer.data_source.data
+        data = getattr(renderer.data_source, "data", None) or {}
         for key, column in list(data.items()):
             if getattr(column, "dtype", None) is not None and column.dtype.kind == "U":
                 data[key] = column.tolist()

@@ -36,6 +36,7 @@ def status_html(out: Outcome, *, server_ms: float | None = None) -> str:
     word = headline(out)
     colour = {"splits": _RED, "stable": _GREEN}.get(word, _AMBER)
     rep, v, res = out.report, out.verdict, out.result
+    assert v is not None  # compute() sets it whenever it sets result
     chain = res.chain
     linear = "unstable" if not rep.stable else "stable"
     agree = (word == "splits") == (not rep.stable) or word == "undecided"

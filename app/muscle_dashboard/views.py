@@ -45,7 +45,8 @@ class FigureView(pn.viewable.Viewer):
         self.figure = LiveFigure(initial, **_PLOT)
         self.text = explain(text)
 
-    def show(self, obj: Any) -> None:
+    def update(self, obj: Any) -> None:
+        """Show ``obj`` (None: keep what is on screen)."""
         if obj is not None:
             self.figure.show(obj)
 
