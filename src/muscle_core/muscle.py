@@ -12,6 +12,7 @@ zero and no chi_BM can help.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -27,8 +28,9 @@ __all__ = ["CriticalChi", "HillForce", "Muscle", "StaticCurve"]
 
 Array = NDArray[np.float64]
 
-# Resolution of the scan that locates sign changes of the slope before refinement.
-_SCAN_POINTS = 20001
+# Resolution of the scan that locates sign changes of the slope before refinement
+# (spacing ~3e-4 in stretch on the usual domains; a dip narrower than that is missed).
+_SCAN_POINTS = 4001
 
 
 class Muscle(param.Parameterized):
@@ -125,9 +127,19 @@ class Muscle(param.Parameterized):
         return self.force_and_derivatives(stretch, 0.0)[2]
 
     # ---- dips and the critical base-material fraction -----------------------------------
+    def static_slope(self) -> Callable[[ArrayLike], Array]:
+        """x -> dF/dl (x, 0) / F0, bound once to this setting (for scans and root finding)."""
+        hill = HillForce(self)
+
+        def slope(x: ArrayLike) -> Array:
+            lam = np.asarray(x, dtype=float)
+            return hill.with_slopes(lam, np.zeros_like(lam))[1]
+
+        return slope
+
     def dips(self) -> list[tuple[float, float]]:
         """Intervals of the family's domain where the static curve falls (dF/dl < 0)."""
-        return _negative_intervals(lambda x: self.stiffness(x), *self.family.domain)
+        return _negative_intervals(self.static_slope(), *self.family.domain)
 
     def dip(self) -> tuple[float, float] | None:
         """The widest dip interval, or None if the curve never falls."""
@@ -150,8 +162,10 @@ class Muscle(param.Parameterized):
         _lo, hi = self.family.domain
         below = [(a, min(b, 1.0)) for a, b in pure.dips() if a < 1.0]
 
+        hill_slope = pure.static_slope()
+
         def bound(x: ArrayLike) -> Array:
-            h = pure.stiffness(x) / pure.f0
+            h = hill_slope(x)
             n = base.derivative(x)
             with np.errstate(divide="ignore", invalid="ignore"):
                 return np.where(h < 0.0, -h / (n - h), 0.0)
@@ -263,17 +277,21 @@ class CriticalChi:
 
 
 def _negative_intervals(slope, lo: float, hi: float) -> list[tuple[float, float]]:
-    """Maximal sub-intervals of [lo, hi] where ``slope`` < 0, edges refined by brentq."""
-    from scipy.optimize import brentq
-
+    """Maximal sub-intervals of [lo, hi] where ``slope`` < 0, edges refined by bisection."""
     x = np.linspace(lo, hi, _SCAN_POINTS)
     neg = slope(x) < 0.0
     if not neg.any():
         return []
     edges = np.flatnonzero(np.diff(neg.astype(np.int8)))
-    # sign changes, each refined to a root (or to a jump of the slope)
-    roots = [brentq(lambda s: float(slope(s)), x[i], x[i + 1], xtol=1e-13) for i in edges]
-    points = [lo, *roots, hi]
+    # every sign change at once: vectorised bisection to 1e-13 (it also finds a jump)
+    a, b = x[edges], x[edges + 1]
+    neg_a = neg[edges]
+    while a.size and np.max(b - a) > 1e-13:
+        m = 0.5 * (a + b)
+        same = (slope(m) < 0.0) == neg_a
+        a, b = np.where(same, m, a), np.where(same, b, m)
+    roots = 0.5 * (a + b)
+    points = [lo, *roots.tolist(), hi]
     state = [bool(neg[0])] + [not bool(neg[i]) for i in edges]
     return [
         (float(points[j]), float(points[j + 1]))
