@@ -290,7 +290,8 @@ def _negative_intervals(slope, lo: float, hi: float) -> list[tuple[float, float]
         m = 0.5 * (a + b)
         same = (slope(m) < 0.0) == neg_a
         a, b = np.where(same, m, a), np.where(same, b, m)
-    roots = 0.5 * (a + b)
+    # report the last (first) point verified negative: a dip never overreaches its edge
+    roots = np.where(neg_a, a, b)
     points = [lo, *roots.tolist(), hi]
     state = [bool(neg[0])] + [not bool(neg[i]) for i in edges]
     return [
