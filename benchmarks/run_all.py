@@ -1,10 +1,11 @@
 """Run every solver benchmark (``make bench``) and sum up the bars of issue 2, item 11.
 
 In order, each in its own process, each printing its table and writing
-``benchmarks/results/<name>.json``: spectrum.py, profile_default.py, solvers.py,
-large.py. The full run takes about half an hour on 2 cores, most of it the capped
-naive peer (N = 100 and 1000) and N = 10^5; ``--quick`` leaves out N = 1000 and
-N = 10^5 and caps the peer at 60 s.
+``benchmarks/results/<name>.json``: spectrum.py, profile_default.py,
+default_run.py (bar (ii) in batches against the load), solvers.py, large.py. The
+full run took 20 minutes on 2 shared cores, most of it the capped naive peer
+(N = 100 and 1000) and N = 10^5; ``--quick`` leaves out N = 1000 and N = 10^5, caps
+the peer at 60 s and runs two batches of bar (ii).
 
     python benchmarks/run_all.py [--quick]
 """
@@ -22,6 +23,30 @@ import _common
 _common.limit_blas_threads()
 
 
+def summarise() -> None:
+    """The bars, from the JSON files the scripts wrote."""
+    print("\n======== bars (issue 2, item 11)")
+    try:
+        solvers = json.loads((_common.RESULTS / "solvers.json").read_text())
+        for b in solvers["bars"]:
+            print(f"[{'PASS' if b['passes'] else 'FAIL'}] {b['bar']}: {b['measured']}")
+        d = json.loads((_common.RESULTS / "solver_default.json").read_text())
+        q, pool = d["quietest_batch"], d["pooled"]
+        print(
+            f"[{'PASS' if pool['passes'] else 'FAIL'}] (ii) again, {len(d['batches'])} batches "
+            f"of 30 over time: pooled median {_common.seconds(pool['median'])}; per batch "
+            f"{', '.join(_common.seconds(b['median']) for b in d['batches'])}; at the lowest "
+            f"load ({q['load_1min']:.2f}) {_common.seconds(q['median'])}"
+        )
+        spec = json.loads((_common.RESULTS / "spectrum.json").read_text())["timing"]
+        print(
+            f"[{'PASS' if spec['passes'] else 'FAIL'}] (iii) both spectra at "
+            f"N={spec['segments']} <= 0.2 s: {_common.seconds(spec['both']['median'])}"
+        )
+    except (OSError, KeyError, ValueError) as exc:
+        print(f"could not read the results: {exc}")
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--quick", action="store_true", help="skip N=1000 and N=1e5; cap 60 s")
@@ -29,6 +54,7 @@ def main(argv: list[str] | None = None) -> int:
     jobs = [
         ["spectrum.py"],
         ["profile_default.py"],
+        ["default_run.py", *(["--batches", "2"] if a.quick else [])],
         ["solvers.py", *(["--skip-1000", "--cap", "60"] if a.quick else [])],
         ["large.py", *(["--segments", "10000"] if a.quick else [])],
     ]
@@ -41,18 +67,7 @@ def main(argv: list[str] | None = None) -> int:
         if rc:
             failed.append(job[0])
 
-    print("\n======== bars (issue 2, item 11)")
-    try:
-        solvers = json.loads((_common.RESULTS / "solvers.json").read_text())
-        for b in solvers["bars"]:
-            print(f"[{'PASS' if b['passes'] else 'FAIL'}] {b['bar']}: {b['measured']}")
-        spec = json.loads((_common.RESULTS / "spectrum.json").read_text())["timing"]
-        print(
-            f"[{'PASS' if spec['passes'] else 'FAIL'}] (iii) both spectra at "
-            f"N={spec['segments']} <= 0.2 s: {_common.seconds(spec['both']['median'])}"
-        )
-    except (OSError, KeyError, ValueError) as exc:
-        print(f"could not read the results: {exc}")
+    summarise()
     print(f"load average now: {_common.load_average()}")
     if failed:
         print(f"scripts that failed: {', '.join(failed)}")

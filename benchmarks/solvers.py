@@ -3,14 +3,15 @@
 Per case (N = 17, 100, 1000 at the default t_end = 6 s, and the bar's case N = 200 at
 t_end = 2 s; lambda_M = 1.15, seed 0, 201 frames):
 
-* ours in-process: ``simulate(chain)`` (CVODE, analytic banded Jacobian), median of
-  several warm runs;
-* ours whole-process: ``python benchmarks/job_ours.py`` (import, set-up, solve, save),
-  median of several fresh processes;
-* the peer whole-process: ``python benchmarks/naive.py`` (solve_ivp Radau, dense
-  finite-difference Jacobian), capped at ``--cap`` seconds per process;
-* the peer in-process: ``naive.solve`` in this process, when a fresh run of it took
-  less than 30 s (else the fresh process's own solve time is quoted, marked as such);
+* whole processes, ours then the peer's in each of up to 5 rounds (the peer 3 times,
+  once if it takes over 30 s): ``python benchmarks/job_ours.py`` against
+  ``python benchmarks/naive.py`` (solve_ivp Radau, dense finite-difference Jacobian),
+  each doing import, set-up, solve, save; the peer capped at ``--cap`` s per process;
+* solve-only, in this process, in rounds of several warm ``simulate(chain)`` runs
+  followed by one ``naive.solve``, so that load on the shared machine hits both
+  alike (20 runs of ours in all, 5 at N = 1000; the peer only if a fresh run of it
+  took under 30 s, else its fresh process's own solve time is quoted, marked *);
+* ratios of medians, and the median of the per-round paired ratios;
 * the largest |stretch difference| between the two at the 201 common output times,
   and each side's largest error against a reference (CVODE at rtol 1e-9, atol 1e-11).
 
@@ -89,19 +90,15 @@ def bench_case(case: dict, cap: float, tmp: Path) -> dict:
     out: dict = {"label": case["label"], "segments": n, "t_end": t_end, "frames": chain.frames}
     print(f"\n== {case['label']} ==", flush=True)
 
-    # ours, in-process
+    # ours: the answer (and a warm-up)
     res = simulate(chain)
-    repeats = 20 if n <= 200 else 5
-    times = _common.timed_runs(lambda: simulate(chain), repeats, warmup=1)
     ours = {
         "method": res.method,
         "success": res.success,
         "steps": res.n_steps,
         "rhs_evaluations": res.n_rhs,
         "jacobian_evaluations": res.n_jac,
-        "solve_s": _common.summary(times),
     }
-    print(f"ours in-process: {_common.seconds(ours['solve_s']['median'])}", flush=True)
 
     # reference
     start = time.perf_counter()
@@ -119,11 +116,11 @@ def bench_case(case: dict, cap: float, tmp: Path) -> dict:
     # whole processes, ours and the peer's, interleaved so that load hits both alike
     ours_proc: list[float] = []
     peer_proc: list[float] = []
+    proc_pairs: list[float] = []
     peer_solve_child: list[float] = []
     peer_npz = tmp / f"peer{n}.npz"
     peer_info: dict = {"cap_s": cap, "capped": False}
-    proc_repeats = 5
-    for i in range(proc_repeats):
+    for i in range(5):
         r = _common.run_process(
             [PY, str(HERE / "job_ours.py"), *_args(case), "--out", str(tmp / f"ours{n}.npz")], cap
         )
@@ -138,6 +135,7 @@ def bench_case(case: dict, cap: float, tmp: Path) -> dict:
             print(f"peer process hit the cap of {cap:.0f} s", flush=True)
             continue
         peer_proc.append(r["wall"])
+        proc_pairs.append(r["wall"] / ours_proc[-1])
         with np.load(peer_npz) as z:
             peer_solve_child.append(float(z["wall"]))
             if i == 0:
@@ -153,18 +151,38 @@ def bench_case(case: dict, cap: float, tmp: Path) -> dict:
     ours["process_s"] = _common.summary(ours_proc)
     print(f"ours process: {_common.seconds(ours['process_s']['median'])}", flush=True)
 
+    # in-process solves, interleaved in rounds: m runs of ours, then one of the peer
+    target = 20 if n <= 200 else 5
+    fast_peer = not peer_info["capped"] and peer_solve_child[0] < 30.0
+    if fast_peer:
+        first = peer_solve_child[0]
+        rounds = 5 if first < 2.0 else 3 if first < 10.0 else 1
+    else:
+        rounds = 1
+    m = -(-target // rounds)
+    ours_t: list[float] = []
+    peer_t: list[float] = []
+    solve_pairs: list[float] = []
+    for _ in range(rounds):
+        mine = _common.timed_runs(lambda: simulate(chain), m, warmup=0)
+        ours_t += mine
+        if fast_peer:
+            peer_t += _common.timed_runs(lambda: naive.solve(n, t_end), 1, warmup=0)
+            solve_pairs.append(peer_t[-1] / float(np.median(mine)))
+    ours["solve_s"] = _common.summary(ours_t)
+    print(f"ours in-process: {_common.seconds(ours['solve_s']['median'])}", flush=True)
+
     if not peer_info["capped"]:
         peer_info["process_s"] = _common.summary(peer_proc)
         peer_info["solve_s_fresh_process"] = _common.summary(peer_solve_child)
-        first = peer_solve_child[0]
-        if first < 30.0:
-            k = 5 if first < 2.0 else 3 if first < 10.0 else 1
-            tp = _common.timed_runs(lambda: naive.solve(n, t_end), k, warmup=0)
-            peer_info["solve_s"] = _common.summary(tp)
-            peer_info["solve_s_source"] = "in-process"
+        if fast_peer:
+            peer_info["solve_s"] = _common.summary(peer_t)
+            peer_info["solve_s_source"] = "in-process, interleaved with ours"
         else:
             peer_info["solve_s"] = peer_info["solve_s_fresh_process"]
             peer_info["solve_s_source"] = "fresh process (too slow to repeat in-process)"
+        where = "in-process" if fast_peer else "solve in its fresh process"
+        print(f"peer {where}: {_common.seconds(peer_info['solve_s']['median'])}", flush=True)
         diff = np.abs(peer_stretch - res.stretch)
         j = np.unravel_index(int(diff.argmax()), diff.shape)
         out["max_abs_diff_stretch"] = float(diff.max())
@@ -172,6 +190,8 @@ def bench_case(case: dict, cap: float, tmp: Path) -> dict:
         peer_info["max_error_vs_reference"] = float(np.abs(peer_stretch - ref.stretch).max())
         out["ratio_solve"] = peer_info["solve_s"]["median"] / ours["solve_s"]["median"]
         out["ratio_process"] = peer_info["process_s"]["median"] / ours["process_s"]["median"]
+        out["ratio_solve_paired"] = _common.summary(solve_pairs) if solve_pairs else None
+        out["ratio_process_paired"] = _common.summary(proc_pairs)
     else:
         out["max_abs_diff_stretch"] = None
         out["ratio_solve"] = None
@@ -312,7 +332,7 @@ def report(results: dict) -> str:
                 ]
             )
             continue
-        mark = "" if p["solve_s_source"] == "in-process" else "*"
+        mark = "" if p["solve_s_source"].startswith("in-process") else "*"
         rows.append(
             [
                 c["label"],
@@ -399,7 +419,10 @@ def bars(results: dict) -> list[dict]:
             f"whole process {bar['ratio_process']:.1f}x "
             f"({_common.seconds(bar['peer']['process_s']['median'])} / "
             f"{_common.seconds(bar['ours']['process_s']['median'])}); solve-only "
-            f"{bar['ratio_solve']:.1f}x; max |dλ| {bar['max_abs_diff_stretch']:.1e}"
+            f"{bar['ratio_solve']:.1f}x (paired per round: whole process "
+            f"{bar['ratio_process_paired']['median']:.1f}x, solve "
+            f"{bar['ratio_solve_paired']['median']:.1f}x); "
+            f"max |dλ| {bar['max_abs_diff_stretch']:.1e}"
         )
     out.append(
         {
