@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 import param
@@ -103,6 +104,7 @@ class ChainODE:
         self.size = 2 * (self.n - 1)
         self.lambda_m = chain.lambda_m
         self.eps0 = mu.eps0
+        self.f0 = mu.f0
         self.gain = mu.f0 / (chain.node_mass * chain.segment_length * mu.eps0)
         self.hill = HillForce(mu)
         self._pad = np.zeros(2 * self.n + 2)
@@ -153,6 +155,15 @@ class ChainODE:
         return ab
 
 
+def _frames(ode: ChainODE, y: Array) -> tuple[Array, Array]:
+    """Stretches and strain rates of every stored frame from the scaled states."""
+    x, w = y[:, 0::2], y[:, 1::2]
+    zero = np.zeros((y.shape[0], 1))
+    lam = np.diff(np.hstack([zero, x, zero]), axis=1)
+    lam += ode.lambda_m
+    return lam, np.diff(np.hstack([zero, w, zero]), axis=1)
+
+
 @dataclass
 class SimulationResult:
     """Outcome of :func:`simulate`, in the manner of ``scipy.integrate.solve_ivp``.
@@ -160,7 +171,7 @@ class SimulationResult:
     t : output times, s, shape (frames,).
     stretch : l_i(t), shape (frames, N).
     strain_rate : e_i(t) = (d l_i/dt) / eps0, shape (frames, N).
-    force : F(l_i, e_i), N, shape (frames, N).
+    force : F(l_i, e_i), N, shape (frames, N); computed on first use.
     success, message : whether the solver reached t_end, and why not if it did not.
     method : the integrator used; n_steps, n_rhs, n_jac : its work; wall_time : s.
     """
@@ -168,7 +179,6 @@ class SimulationResult:
     t: Array
     stretch: Array
     strain_rate: Array
-    force: Array
     success: bool
     message: str
     method: str
@@ -177,6 +187,19 @@ class SimulationResult:
     n_jac: int
     wall_time: float
     chain: Chain = field(repr=False)
+
+    @cached_property
+    def force(self) -> Array:
+        """Segment forces F(l_i, e_i) in newtons, evaluated in bounded chunks of frames."""
+        hill = HillForce(self.chain.muscle)
+        lam, rate = self.stretch, np.nan_to_num(self.strain_rate)
+        out = np.empty_like(lam)
+        step = max(1, 200_000 // max(lam.shape[1], 1))  # O(N) temporaries, whatever N
+        for a in range(0, lam.shape[0], step):
+            b = min(lam.shape[0], a + step)
+            out[a:b] = hill(lam[a:b].ravel(), rate[a:b].ravel()).reshape(b - a, -1)
+        out *= self.chain.muscle.f0
+        return out
 
     @property
     def spread(self) -> Array:
@@ -248,16 +271,11 @@ def simulate(
     except (RuntimeError, FloatingPointError) as exc:
         run = Integration(t_eval[:1], y0[None, :], False, f"solver failed: {exc}", method, 0, 0, 0)
     wall = time.perf_counter() - start
-    padded = np.zeros((run.t.size, ode.size + 4))
-    padded[:, 2:-2] = run.y
-    lam = chain.lambda_m + np.diff(padded[:, 0::2], axis=1)
-    rate = np.diff(padded[:, 1::2], axis=1)
-    force = chain.muscle.force(lam, rate)
+    lam, rate = _frames(ode, run.y)
     return SimulationResult(
         run.t,
         lam,
         rate,
-        force,
         run.success,
         run.message,
         run.method,

@@ -114,7 +114,6 @@ def simulate_overdamped(
     if ok:
         for j in range(t.size):
             rate[j] = model.rates(lam[j])[0]
-    force = chain.muscle.force(lam, np.nan_to_num(rate))
     return SimulationResult(
-        t, lam, rate, force, ok, msg, "rk45-overdamped", len(times), model.n_rhs, 0, wall, chain
+        t, lam, rate, ok, msg, "rk45-overdamped", len(times), model.n_rhs, 0, wall, chain
     )
