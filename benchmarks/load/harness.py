@@ -262,12 +262,26 @@ class LabServer:
 
     def __exit__(self, *exc: object) -> None:
         if self.proc is not None and self.proc.poll() is None:
+            # --num-procs workers are children of the server; Bokeh's parent does not
+            # stop them on SIGTERM (Docker would SIGKILL them when PID 1 exits), so
+            # they are stopped here by their own ids.
+            try:
+                workers = psutil.Process(self.proc.pid).children(recursive=True)
+            except psutil.NoSuchProcess:
+                workers = []
             self.proc.send_signal(signal.SIGTERM)
             try:
                 self.proc.wait(timeout=15)
             except subprocess.TimeoutExpired:
                 self.proc.kill()
                 self.proc.wait(timeout=5)
+            for w in workers:
+                with contextlib.suppress(psutil.NoSuchProcess):
+                    w.terminate()
+            _, alive = psutil.wait_procs(workers, timeout=5)
+            for w in alive:
+                with contextlib.suppress(psutil.NoSuchProcess):
+                    w.kill()
         if not self._log.closed:
             self._log.close()
 

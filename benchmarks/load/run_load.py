@@ -19,6 +19,8 @@ concurrent  N sessions, each moving a random slider to a random on-grid value,
 churn       S sessions opened and closed, W at a time, each making one answered
             update; server RSS before (after a warm-up) and after the server's own
             cleanup has destroyed them; Bokeh's session count must return to 0.
+            With --env MUSCLE_LOAD_PROBE_OBJECTS=1 the server also counts its live
+            Document/Dashboard/Figure objects (slow: for diagnosing retained memory).
 disconnect  clients that drop their TCP connection while their update is being
             computed (after the busy patch, before the answer); the server must
             stay live, serve a new session and clean the dropped ones up.
@@ -242,6 +244,10 @@ async def _churn(server, sessions, wave, settle, cleanup_timeout, seed):
         cleanup_wait = time.perf_counter() - t_clean
     await asyncio.sleep(2)  # let the destroyed documents' last callbacks finish
     rss_after = server.rss_bytes()
+    objects = None
+    if server.env.get("MUSCLE_LOAD_PROBE_OBJECTS") == "1":
+        await asyncio.sleep(12)  # one more object count, after the cleanup
+        objects = _last_objects(server)
     growth = (rss_after - rss_before) / MB
     return {
         "sessions": sessions,
@@ -259,7 +265,18 @@ async def _churn(server, sessions, wave, settle, cleanup_timeout, seed):
         "rss_growth_mb": _r(growth, 1),
         "rss_growth_within_50mb": growth <= 50,
         "rss_by_sessions_done_mb": trajectory,
+        "live_objects_after_cleanup": objects,
     }
+
+
+def _last_objects(server: LabServer) -> dict[str, int] | None:
+    """The probe's latest count of session-sized objects (MUSCLE_LOAD_PROBE_OBJECTS=1)."""
+    last = None
+    for line in server.probe_file.read_text(encoding="utf-8").splitlines():
+        rec = json.loads(line)
+        if "objects" in rec:
+            last = rec["objects"]
+    return last
 
 
 def _peak_sessions(server: LabServer, since: float) -> int | None:

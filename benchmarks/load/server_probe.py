@@ -44,3 +44,26 @@ _logger.addHandler(_ProbeHandler())
 # The DEBUG level set above must not flood the console through the parent handlers.
 for _handler in logging.getLogger("bokeh").handlers + logging.getLogger().handlers:
     _handler.addFilter(_OnlyInfoAndUp())
+
+
+# Opt-in (MUSCLE_LOAD_PROBE_OBJECTS=1): every 10 s, count the live objects of the
+# classes that make up a session, to tell retained sessions from allocator high-water.
+# gc.get_objects() walks the whole heap, so this is for diagnosis, not for timings.
+_OBJECT_TYPES = ("Document", "ServerSession", "Dashboard", "Figure", "ColumnDataSource")
+
+
+def _count_objects() -> None:
+    import gc
+    from collections import Counter
+
+    gc.collect()
+    counts = Counter(type(o).__name__ for o in gc.get_objects())
+    rec = {"objects": {name: counts.get(name, 0) for name in _OBJECT_TYPES}, "time": time.time()}
+    with open(_PATH, "a", encoding="utf-8") as fh:
+        fh.write(json.dumps(rec) + "\n")
+
+
+if os.environ.get("MUSCLE_LOAD_PROBE_OBJECTS") == "1":
+    import panel as pn
+
+    pn.state.schedule_task("muscle-load-probe-objects", _count_objects, period="10s")

@@ -300,7 +300,8 @@ def test_prefix_and_xheaders_for_a_reverse_proxy():
 def test_two_worker_processes():
     server = LabServer(env={"PANEL_NUM_PROCS": "2"})
     with server:
-        assert len(psutil.Process(server.proc.pid).children()) == 2
+        workers = psutil.Process(server.proc.pid).children()
+        assert len(workers) == 2
 
         async def drive():
             sessions = [BokehSession(server.base_url, origin=server.origin) for _ in range(3)]
@@ -314,6 +315,7 @@ def test_two_worker_processes():
             return answers
 
         assert all(a.latency is not None for a in _run(drive()))
+    assert not [w.pid for w in workers if w.is_running() and w.status() != "zombie"]
     server.cleanup()
 
 
