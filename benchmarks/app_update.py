@@ -2,17 +2,25 @@
 
 What is timed is what the server does between a control change and the moment every
 view's Bokeh models hold the new state, ready to be sent: the request's computation
-(``compute``: muscle_core numbers, the muscle_core.figures objects and the run; on a
-worker thread in the server) plus showing it (``apply``: HoloViews updating the live
-Bokeh figures in place, on the event loop). The dashboard runs synchronously here
+(``compute``: muscle_core numbers, the muscle_core.figures columns and the run; on a
+worker thread in the server) plus showing it (``apply``: the new columns written into
+the live Bokeh data sources, on the event loop). The dashboard runs synchronously here
 (``executor=None``) on a Bokeh Document, as in ``panel serve`` minus the websocket.
-Each move sets a lambda_M not seen before with the figure and run caches emptied, so
-nothing is reused: the slowest honest case of a slider move.
+Each lambda_M move sets a value not seen before with the run, spectrum and trajectory
+caches emptied, so nothing that depends on lambda_M is reused: the slowest honest case
+of a lambda_M slider move. (What depends on the muscle alone, e.g. the force-length
+curve, its dips and the critical chi_BM, is cached by the muscle's settings, and a
+lambda_M move leaves those unchanged.) A chi_BM move changes the muscle: the
+force-length columns and the dips are recomputed too (the critical chi_BM and the
+stability map do not depend on chi_BM).
 
-The peer is what one writes first: the same four HoloViews objects put into
-``pn.pane.HoloViews`` panes by replacing ``pane.object`` (every figure rebuilt).
-Also timed: one player frame (the chain's bars and the trajectory marker patched), with
-the size of the document patch it sends to the browser.
+Also reported, outside the bar: ``serialise``, the time Bokeh then takes to turn the
+held changes into the PATCH-DOC message sent to the browser, and its size.
+
+The peer is what one writes first: the same four figures, built as HoloViews objects
+from the same columns, put into ``pn.pane.HoloViews`` panes by replacing
+``pane.object`` (every figure rebuilt). Also timed: one player frame (the chain's bars
+and the trajectory marker streamed), with the size of the document patch it sends.
 
     python benchmarks/app_update.py [--repeats 7] [--segments 17 1000]
 """
@@ -22,6 +30,7 @@ from __future__ import annotations
 import argparse
 import statistics
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -33,32 +42,46 @@ sys.path.insert(0, str(_common.ROOT / "app"))
 
 import panel as pn  # noqa: E402
 from bokeh.document import Document  # noqa: E402
+from bokeh.document.events import DocumentPatchedEvent  # noqa: E402
 from bokeh.protocol import Protocol  # noqa: E402
 from muscle_dashboard import runner  # noqa: E402
 from muscle_dashboard.dashboard import Dashboard  # noqa: E402
+from panel.io.state import set_curdoc  # noqa: E402
 
-from muscle_core import Chain, Muscle  # noqa: E402
+from muscle_core import Chain, Muscle, figures  # noqa: E402
 
 LAMBDAS = [0.85, 1.15, 1.45, 0.9, 1.2, 1.4, 0.95, 1.25, 1.35, 1.0, 1.3, 0.8, 1.1, 1.5]
 
 
 class PatchMeter:
-    """Bytes of the PATCH-DOC messages a document change would send."""
+    """The PATCH-DOC messages a document change sends: their bytes and the time to make them.
+
+    Like Bokeh's server session, one message per model change (session callbacks are
+    not sent).
+    """
 
     def __init__(self, doc: Document) -> None:
         self.events: list = []
+        self.seconds = 0.0
+        self.protocol = Protocol()
         doc.callbacks.on_change(self.events.append)
 
     def take(self) -> int:
         events, self.events[:] = list(self.events), []
-        if not events:
-            return 0
-        msg = Protocol().create("PATCH-DOC", events)
-        size = len(msg.header_json) + len(msg.metadata_json) + len(msg.content_json)
-        return size + sum(len(b.data) for b in msg.buffers)
+        t0 = time.perf_counter()
+        size = 0
+        for event in events:
+            if not isinstance(event, DocumentPatchedEvent):
+                continue
+            msg = self.protocol.create("PATCH-DOC", [event])
+            size += len(msg.header_json) + len(msg.metadata_json) + len(msg.content_json)
+            size += sum(memoryview(b.data).nbytes for b in msg.buffers)
+        self.seconds = time.perf_counter() - t0
+        return size
 
 
 def _clear_caches() -> None:
+    """Forget every result that depends on lambda_M (runs, spectra, trajectories)."""
     runner.FIGURES.clear()
     runner.RUNS.clear()
 
@@ -68,11 +91,22 @@ def measure_dashboard(segments: int, repeats: int) -> dict[str, object]:
     dash = Dashboard(executor=None, muscle=muscle, chain=Chain(muscle, segments=segments))
     doc = Document()
     doc.add_root(pn.Column(*dash.sidebar(), *dash.main()).get_root(doc))
+    # As in a served session whose browser has connected, on the session's event loop:
+    # pn.io.hold then hands the held changes to the document's change callbacks at the
+    # end of the update (the session would serialise and send them; here the PatchMeter
+    # does), instead of deferring them to a next tick or dropping them for a full render.
+    pn.state._thread_id_[doc] = threading.get_ident()
+    pn.state._connected[doc] = True
     meter = PatchMeter(doc)
+    with set_curdoc(doc):
+        return _measure(dash, meter, segments, repeats)
+
+
+def _measure(dash: Dashboard, meter: PatchMeter, segments: int, repeats: int) -> dict[str, object]:
     dash.chain.lambda_m = 1.3  # warm up every code path once
     dash.chain_view.player.value = 3
     meter.take()
-    total, compute, apply = [], [], []
+    total, compute, apply, serialise, patch = [], [], [], [], []
     stages: dict[str, list[float]] = {}
     for lam in LAMBDAS[:repeats]:
         _clear_caches()
@@ -86,7 +120,17 @@ def measure_dashboard(segments: int, repeats: int) -> dict[str, object]:
         apply.append(dt - tm["compute"])
         for k, v in tm.items():
             stages.setdefault(k, []).append(v)
-        meter.take()  # (held and combined by pn.io.hold: not counted here)
+        patch.append(meter.take())
+        serialise.append(meter.seconds)
+    chi_total = []
+    for k in range(repeats):
+        _clear_caches()
+        runner.MUSCLE_FACTS.clear()  # a chi_BM not seen before (critical chi_BM included)
+        t0 = time.perf_counter()
+        dash.muscle.chi_bm = 1e-4 * (k + 1)
+        chi_total.append(time.perf_counter() - t0)
+        assert dash.current.error is None
+        meter.take()
     frames, frame_bytes = [], []
     n = dash.current.result.t.size
     for k in range(repeats * 3):
@@ -99,6 +143,9 @@ def measure_dashboard(segments: int, repeats: int) -> dict[str, object]:
         "update_total": _common.summary(total),
         "update_compute": _common.summary(compute),
         "update_apply": _common.summary(apply),
+        "update_serialise": _common.summary(serialise),
+        "update_patch_bytes_median": statistics.median(patch),
+        "chi_bm_update_total": _common.summary(chi_total),
         "compute_stages_median": {k: statistics.median(v) for k, v in stages.items()},
         "frame_step": _common.summary(frames),
         "frame_patch_bytes_median": statistics.median(frame_bytes),
@@ -117,7 +164,9 @@ def measure_peer(segments: int, repeats: int) -> dict[str, object]:
     def objects(lam: float) -> list:
         chain.lambda_m = lam
         out = runner.compute(runner.Snapshot.of(0, muscle, chain))
-        return [out.force_length, out.spectrum, out.trajectories, _chain_overlay(out)]
+        assert out.result is not None
+        datas = [out.force_length, out.spectrum, out.trajectories]
+        return [figures.plot(d) for d in datas] + [figures.chain_view(out.result, 0)]
 
     panes = [pn.pane.HoloViews(o) for o in objects(1.3)]
     doc = Document()
@@ -130,13 +179,6 @@ def measure_peer(segments: int, repeats: int) -> dict[str, object]:
             pane.object = obj
         total.append(time.perf_counter() - t0)
     return {"segments": segments, "update_total": _common.summary(total)}
-
-
-def _chain_overlay(out: runner.Outcome):
-    from muscle_core import figures
-
-    data = figures.chain_data(out.result, 0)
-    return figures.chain_element(data) * figures.chain_masses(data)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -180,6 +222,20 @@ def main(argv: list[str] | None = None) -> int:
             ),
             (
                 n,
+                "  (serialise the patch)",
+                _common.seconds(r["update_serialise"]["median"]),
+                _common.seconds(r["update_serialise"]["min"]),
+                f"{r['update_patch_bytes_median'] / 1e3:.1f} kB",
+            ),
+            (
+                n,
+                "chi_BM move: total",
+                _common.seconds(r["chi_bm_update_total"]["median"]),
+                _common.seconds(r["chi_bm_update_total"]["min"]),
+                "",
+            ),
+            (
+                n,
                 "player frame step",
                 _common.seconds(r["frame_step"]["median"]),
                 _common.seconds(r["frame_step"]["min"]),
@@ -199,7 +255,8 @@ def main(argv: list[str] | None = None) -> int:
                 "",
             )
         )
-    print(_common.table(["N", "what", "median", "min", "frame patch"], rows))
+    print(_common.table(["N", "what", "median", "min", "patch"], rows))
+    print(f"load average (1, 5, 15 min): before {load_before}, after {_common.load_average()}")
 
     verdicts = []
     for r in ours:

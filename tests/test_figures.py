@@ -126,7 +126,24 @@ def curve_by_label(overlay, prefix):
 
 
 def spans(overlay):
-    return sorted(tuple(float(v) for v in s.data) for s in layers(overlay, hv.VSpan))
+    """(left, right) of every shaded interval: VSpans and the rows of Rectangles layers."""
+    out = [tuple(float(v) for v in s.data) for s in layers(overlay, hv.VSpan)]
+    for r in layers(overlay, hv.Rectangles):
+        lo, hi = r.dimension_values(0).tolist(), r.dimension_values(2).tolist()
+        out += list(zip(lo, hi, strict=True))
+    return sorted(out)
+
+
+def layer(overlay, names, name):
+    """The element of layer ``name`` (the builders draw one element per layer, in order)."""
+    return dict(zip(names, overlay.values(), strict=True))[name]
+
+
+def vertical_at(curve):
+    """x of a vertical marker line (a two-point Curve), or None if it is empty."""
+    xs = set(curve.dimension_values(0).tolist())
+    assert len(xs) <= 1
+    return xs.pop() if xs else None
 
 
 # ---- force-length (Figs. 1b, 5a) --------------------------------------------------------
@@ -175,17 +192,24 @@ def test_dip_spans_match_brute_force_scan(chi):
 
 def test_unremovable_part_is_shown_distinctly():
     ov = fig.force_length(Muscle(chi_bm=0.0015))
-    vspans = layers(ov, hv.VSpan)
     # with chi_BM = 0.0015 nothing is left on l >= 1 (paper, Fig. 5a) ...
-    assert all(float(s.data[1]) <= 1.0 for s in vspans)
+    assert len(layer(ov, fig.FORCE_LENGTH_LAYERS, "dip")) == 0
+    assert all(b <= 1.0 for _a, b in spans(ov))
     # ... and what is left below l = 1 is labelled as unremovable
-    texts = [t.text for t in layers(ov, hv.Text)]
+    texts = [t for lab in layers(ov, hv.Labels) for t in lab.dimension_values("text")]
     assert any("unremovable" in t for t in texts)
+    below = layer(ov, fig.FORCE_LENGTH_LAYERS, "unremovable")
+    # the 0.977-1 part of the sfu dip (and the edge artefact at 0.40), all below l = 1
+    assert below.dimension_values(2).max() == pytest.approx(1.0, abs=1e-9)
+    assert (below.dimension_values(0) < 1.0).all()
 
 
 def test_lambda_m_and_critical_chi_are_marked():
     ov = fig.force_length(Muscle(), lambda_m=1.15)
-    assert [float(v.data) for v in layers(ov, hv.VLine)] == [1.15]
+    assert vertical_at(layer(ov, fig.FORCE_LENGTH_LAYERS, "lambda_m")) == 1.15
+    assert (
+        vertical_at(layer(fig.force_length(Muscle()), fig.FORCE_LENGTH_LAYERS, "lambda_m")) is None
+    )
     (point,) = layers(ov, hv.Scatter)
     x_star = float(point.dimension_values(0)[0])
     # just below chi_crit the only dip left on l >= 1 surrounds the binding stretch
@@ -315,16 +339,16 @@ def split_run():
 
 
 def lines_of(overlay):
-    """Every (t, stretch) line of the NaN-separated paths."""
+    """Every (t, stretch) line of the NaN-separated colour-bin curves."""
     out = []
-    for p in layers(overlay, hv.Path):
-        for sub in p.split():
-            t, y = sub.dimension_values(0), sub.dimension_values(1)
-            breaks = np.flatnonzero(np.isnan(t))
-            for seg_t, seg_y in zip(np.split(t, breaks), np.split(y, breaks), strict=True):
-                keep = ~np.isnan(seg_t)
-                if keep.any():
-                    out.append((seg_t[keep], seg_y[keep]))
+    for name in fig.TRAJECTORY_LAYERS[:-1]:
+        curve = layer(overlay, fig.TRAJECTORY_LAYERS, name)
+        t, y = curve.dimension_values(0), curve.dimension_values(1)
+        breaks = np.flatnonzero(np.isnan(t))
+        for seg_t, seg_y in zip(np.split(t, breaks), np.split(y, breaks), strict=True):
+            keep = ~np.isnan(seg_t)
+            if keep.any():
+                out.append((seg_t[keep], seg_y[keep]))
     return out
 
 
@@ -337,14 +361,14 @@ def test_trajectories_hold_every_segment_and_the_marker(split_run):
     np.testing.assert_array_equal(np.array(got), np.array(want))
     for t, _y in lines:
         np.testing.assert_array_equal(t, split_run.t)
-    assert [float(v.data) for v in layers(ov, hv.VLine)] == [2.5]
-    assert layers(fig.trajectories(split_run), hv.VLine) == []
+    assert vertical_at(layer(ov, fig.TRAJECTORY_LAYERS, "marker")) == 2.5
+    assert vertical_at(layer(fig.trajectories(split_run), fig.TRAJECTORY_LAYERS, "marker")) is None
 
 
 def test_trajectories_stay_a_few_elements_at_n_1000():
     res = simulate(Chain(Muscle(), lambda_m=1.15, segments=1000, t_end=0.05, frames=6))
     ov = fig.trajectories(res, time=0.01)
-    assert len(layers(ov, hv.Path)) <= 8
+    assert len(layers(ov, hv.Curve)) == 9  # 8 colour bins and the marker, whatever N
     assert len(lines_of(ov)) == 1000
 
 
@@ -368,7 +392,8 @@ def test_chain_view_lengths_sum_to_muscle_length(split_run):
     clims = set()
     for frame in [*range(0, split_run.t.size, 10), split_run.t.size - 1]:
         el = fig.chain_view(split_run, frame)
-        assert isinstance(el, hv.Element)
+        assert isinstance(el, hv.Overlay)
+        el = layer(el, fig.CHAIN_LAYERS, "segments")
         x0, x1 = el.dimension_values("x0"), el.dimension_values("x1")
         widths = x1 - x0
         assert widths.sum() == pytest.approx(length, rel=1e-12)
@@ -376,27 +401,96 @@ def test_chain_view_lengths_sum_to_muscle_length(split_run):
         np.testing.assert_allclose(x0[1:], x1[:-1])  # segments touch: masses between them
         np.testing.assert_allclose(el.dimension_values("stretch"), widths / l_s, rtol=1e-12)
         np.testing.assert_allclose(el.dimension_values("stretch"), split_run.stretch[frame])
-        clims.add(fig.chain_data(split_run, frame)["clim"])
+        clims.add(fig.chain_frame(split_run, frame).clim)
     assert len(clims) == 1  # one fixed colour range for the whole run
     (lo, hi) = clims.pop()
     assert lo < split_run.stretch.min() and hi > split_run.stretch.max()
 
 
-def test_chain_data_streams_into_elements(split_run):
-    data = fig.chain_data(split_run, -1)
-    assert data["time"] == split_run.t[-1]
-    rects = fig.chain_element(data)
-    masses = fig.chain_masses(data)
-    assert len(rects) == 17 and len(masses) == 16
-    np.testing.assert_allclose(masses.dimension_values(0), data["x1"][:-1])
-    pipe = hv.streams.Pipe(data=fig.chain_data(split_run, 0))
-    dmap = hv.DynamicMap(fig.chain_element, streams=[pipe])
-    first = dmap[()].dimension_values("stretch")
-    pipe.send(fig.chain_data(split_run, 100))
-    np.testing.assert_allclose(dmap[()].dimension_values("stretch"), split_run.stretch[100])
-    assert not np.allclose(first, split_run.stretch[100])
+def test_chain_frame_masses_sit_between_segments(split_run):
+    data = fig.chain_frame(split_run, -1)
+    assert data.extra["time"] == split_run.t[-1]
+    seg, masses = data.layers["segments"], data.layers["masses"]
+    assert len(seg["x0"]) == 17 and len(masses["x0"]) == 16
+    np.testing.assert_allclose(masses["x0"], seg["x1"][:-1])
+    assert f"t = {split_run.t[-1]:.3g} s" in data.title
     with pytest.raises(ValueError, match="frame must be"):
-        fig.chain_data(split_run, split_run.t.size)
+        fig.chain_frame(split_run, split_run.t.size)
+
+
+# ---- the stability map --------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def smap():
+    from muscle_core.sweep import stability_map
+
+    return stability_map()
+
+
+def test_map_image_is_the_growth_rate_at_each_grid_point(smap):
+    ov = fig.stability_map_plot(smap, 1.15, 5e-4)
+    image = layer(ov, fig.MAP_LAYERS, "growth")
+    assert isinstance(image, hv.Image)
+    for lam, chi in ((1.15, 0.0), (0.85, 0.001), (1.3, 0.0025), (1.65, 0.0005)):
+        j = int(np.argmin(abs(smap.lambda_m - lam)))
+        i = int(np.argmin(abs(smap.chi_bm - chi)))
+        # HoloViews samples the image by coordinates: the orientation is right
+        shown = float(image[smap.lambda_m[j], smap.chi_bm[i]])
+        assert fig.inverse_asinh_scale(shown, fig.MAP_SCALE) == pytest.approx(
+            smap.growth_rate[i, j], rel=1e-9, abs=1e-12
+        )
+    (x,), (y,) = (layer(ov, fig.MAP_LAYERS, "current").dimension_values(k) for k in (0, 1))
+    assert (x, y) == (1.15, 5e-4)
+
+
+def test_map_dip_edge_is_where_the_independent_total_curve_stops_falling(smap):
+    ov = fig.stability_map_plot(smap)
+    edge = layer(ov, fig.MAP_LAYERS, "neutral")
+    lam, chi = edge.dimension_values(0), edge.dimension_values(1)
+    keep = np.isfinite(lam) & (lam > 1.0)
+    h = 1e-6
+    for at in (1.05, 1.15, 1.25, 1.32):
+        star = float(np.interp(at, lam[keep], chi[keep]))
+        slope = [
+            (f_total(at + h, c) - f_total(at - h, c)) / (2 * h) for c in (star * 0.98, star * 1.02)
+        ]
+        assert slope[0] < 0 < slope[1]
+    (crit,) = set(layer(ov, fig.MAP_LAYERS, "critical").dimension_values(1).tolist())
+    assert crit == pytest.approx(critical_chi_bisection(), rel=2e-3)
+
+
+def test_builders_draw_the_columns_verbatim_with_a_fixed_structure(split_run, smap):
+    """One element per layer, its data the layer's columns; structure independent of data."""
+    pairs = [
+        (fig.force_length_data(Muscle(), 1.15), fig.force_length_data(Muscle(chi_bm=0.01))),
+        (
+            fig.spectrum_data(Chain(Muscle(), lambda_m=1.15)),
+            fig.spectrum_data(Chain(Muscle(), lambda_m=0.85, segments=5)),
+        ),
+        (fig.trajectory_data(split_run, 1.0), fig.trajectory_data(split_run)),
+        (fig.chain_frame(split_run, 0), fig.chain_frame(split_run, 50)),
+        (fig.map_data(smap, 1.0, 0.0), fig.map_data(smap)),
+    ]
+    for a, b in pairs:
+        ov_a, ov_b = fig.plot(a), fig.plot(b)
+        assert len(ov_a) == len(a.layers)
+        structure = [(type(e).__name__, e.group, e.label) for e in ov_a.values()]
+        assert structure == [(type(e).__name__, e.group, e.label) for e in ov_b.values()]
+        for (name, cols), el in zip(b.layers.items(), ov_b.values(), strict=True):
+            if isinstance(el, hv.Image):
+                continue  # checked by coordinates above
+            for col, values in cols.items():
+                dim = col
+                if isinstance(el, hv.Rectangles) and col in ("x0", "y0", "x1", "y1"):
+                    dim = el.kdims[("x0", "y0", "x1", "y1").index(col)].name
+                got = el.dimension_values(dim)
+                if col == "text":
+                    assert list(got) == list(values), name
+                else:
+                    np.testing.assert_array_equal(got, np.asarray(values, float), err_msg=name)
+    with pytest.raises(ValueError, match=r"data\.kind must be one of"):
+        fig.plot(fig.PlotData("pie", {}, "", (0, 1), (0, 1)))
 
 
 # ---- styling works in both backends ------------------------------------------------------

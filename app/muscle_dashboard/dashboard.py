@@ -1,10 +1,12 @@
-"""The dashboard: control groups, the five views, presets, URL state and downloads.
+"""The dashboard: control groups, the six views, presets, URL state and downloads.
 
 :class:`Dashboard` owns one :class:`~muscle_core.muscle.Muscle` and one
 :class:`~muscle_core.chain.Chain`; the widgets edit them, and every change becomes a
 numbered request (:class:`~.runner.Scheduler`) computed on a worker thread. Results come
 back to the session's event loop through ``add_next_tick_callback`` and are shown only
-if they answer the newest request.
+if they answer the newest request. The stability map depends on neither lambda_M nor
+chi_BM: it is recomputed (as its own newest-wins job) only when another of its settings
+changes, and a click on it sets both sliders.
 """
 
 from __future__ import annotations
@@ -38,9 +40,10 @@ from .runner import (
     Scheduler,
     Snapshot,
     compute,
+    compute_map,
 )
 from .status import headline, status_html
-from .views import ChainView, FigureView, TrajectoryView, explain
+from .views import ChainView, FigureView, MapView, TrajectoryView, explain
 
 __all__ = ["Dashboard"]
 
@@ -104,12 +107,17 @@ class Dashboard(pn.viewable.Viewer):
         self.current: Outcome = first
         self.controls = ModelControls(self.muscle, self.chain)
         self.presets = Presets(self.apply_preset)
+        assert first.force_length and first.spectrum and first.trajectories and first.result
         self.force_length = FigureView(first.force_length, text.FORCE_LENGTH)
         self.spectrum = FigureView(first.spectrum, text.SPECTRUM)
-        self.trajectories = TrajectoryView(first.trajectories, text.TRAJECTORIES)
-        assert first.result is not None
+        self.trajectories = TrajectoryView(first.trajectories, text.TRAJECTORIES, time=0.0)
         self.chain_view = ChainView(first.result)
         self.chain_view.player.param.watch(self._on_frame, "value")
+        snap = first.snapshot
+        self.map_view = MapView(compute_map(snap), text.MAP, self.pick, key=snap.map_key)
+        self.map_view.mark(snap.lambda_m, snap.chi_bm)
+        self._map_wanted = snap.map_key
+        self._map_latest = 0
         self.status = pn.pane.HTML(
             status_html(first),
             css_classes=["status-panel"],
@@ -126,11 +134,6 @@ class Dashboard(pn.viewable.Viewer):
             margin=(5, 10),
             css_classes=["busy"],
         )
-        self._shown = {
-            first.snapshot.force_length_key,
-            first.snapshot.spectrum_key,
-            first.snapshot.run_key,
-        }
         self.paper = PaperFigures(self)
         self._build_exports()
         self.muscle.param.watch(self._changed, list(MUSCLE_FIELDS))
@@ -144,14 +147,60 @@ class Dashboard(pn.viewable.Viewer):
 
     def request(self) -> int:
         """Ask for the views of the current settings; returns the request id."""
-        shown = frozenset(self._shown)
         t0 = time.perf_counter()
         rid = self.scheduler.submit(
-            lambda i: self._stamp(i, t0, Snapshot.of(i, self.muscle, self.chain, shown))
+            lambda i: self._stamp(i, t0, Snapshot.of(i, self.muscle, self.chain))
         )
         if self.scheduler.busy:
             self._set_busy(rid)
+        self._request_map(Snapshot.of(rid, self.muscle, self.chain))
         return rid
+
+    # ---- the stability map: its own job, only when its settings change ----------------
+    def _request_map(self, snap: Snapshot) -> None:
+        if snap.map_key == self._map_wanted:
+            return
+        self._map_wanted = snap.map_key
+        self._map_latest += 1
+        job = self._map_latest
+        executor = self.scheduler.executor
+        if executor is None:
+            future: Future = Future()
+            try:
+                future.set_result(compute_map(snap))
+            except Exception as exc:
+                future.set_exception(exc)
+            self._map_ready(job, snap, future)
+            return
+        self.map_view.figure.pane.loading = True
+        future = executor.submit(compute_map, snap)
+        future.add_done_callback(lambda f: self._dispatch(partial(self._map_ready, job, snap, f)))
+
+    def _map_ready(self, job: int, snap: Snapshot, future: Future) -> None:
+        if job != self._map_latest:
+            return  # a newer map was asked for meanwhile
+        self.map_view.figure.pane.loading = False
+        try:
+            data = future.result()
+        except Exception as exc:
+            self._map_wanted = None  # the next request tries again
+            self.show_messages(
+                [f"could not compute the stability map: {type(exc).__name__}: {exc}"]
+            )
+            return
+        with self._held():
+            self.map_view.set_map(data, snap.map_key)
+
+    def pick(self, lambda_m: float, chi_bm: float) -> None:
+        """Set lambda_M and chi_BM (a click on the map), rounded to the sliders' steps."""
+        lam_step = float(self.controls.lambda_m.step)
+        chi_step = float(self.controls.chi_bm.step)
+        lo, hi = Chain.param.lambda_m.bounds
+        lam = min(max(round(lambda_m / lam_step) * lam_step, lo), hi)
+        chi = min(max(round(chi_bm / chi_step) * chi_step, 0.0), 1.0)
+        with self.hold():
+            self.chain.lambda_m = round(lam, 6)
+            self.muscle.chi_bm = round(chi, 8)
 
     def _stamp(self, rid: int, t0: float, snap: Snapshot) -> Snapshot:
         self._t_request = {rid: t0}
@@ -210,7 +259,7 @@ class Dashboard(pn.viewable.Viewer):
         ]
 
     def _documents(self) -> set[Any]:
-        figs = (self.force_length, self.spectrum, self.trajectories, self.chain_view)
+        figs = (self.force_length, self.spectrum, self.trajectories, self.chain_view, self.map_view)
         return {
             f.document
             for view in figs
@@ -218,14 +267,21 @@ class Dashboard(pn.viewable.Viewer):
             if f.document is not None
         }
 
+    @contextmanager
+    def _held(self):
+        """One batch of browser events for everything changed inside.
+
+        No ``freeze``: an update replaces data and properties only, never models, and
+        Bokeh's unfreeze always walks the whole model graph (tens of ms on this page).
+        """
+        with ExitStack() as stack:
+            for doc in self._documents():
+                stack.enter_context(pn.io.hold(doc))
+            yield
+
     def _deliver(self, out: Outcome) -> None:
         """Show one outcome (on the event loop; only the newest request's)."""
-        with ExitStack() as stack:
-            # one batch of browser events and one recompute of Bokeh's model graph for
-            # the whole update, instead of one per figure (a full walk of every model
-            # on the page each time: half the update time before this)
-            for doc in self._documents():
-                stack.enter_context(pn.io.hold(doc, freeze=True))
+        with self._held():
             self._show(out)
 
     def _show(self, out: Outcome) -> None:
@@ -233,15 +289,14 @@ class Dashboard(pn.viewable.Viewer):
             if out.error or out.result is None:
                 self.show_messages([f"could not compute these settings: {out.error}"])
                 return
+            snap = out.snapshot
             self.force_length.update(out.force_length)
             self.spectrum.update(out.spectrum)
-            if out.trajectories is not None:
-                self.trajectories.update(out.trajectories)
+            if out.result is not self.current.result:
                 self.chain_view.set_run(out.result)
-                self.trajectories.mark(self.chain_view.time)
                 self.figures_download.visible = False
-            snap = out.snapshot
-            self._shown = {snap.force_length_key, snap.spectrum_key, snap.run_key}
+            self.trajectories.update(out.trajectories, self.chain_view.time)
+            self.map_view.mark(snap.lambda_m, snap.chi_bm)
             self.current = out
             t0 = self._t_request.get(out.id)
             self.last_update_ms = None if t0 is None else 1e3 * (time.perf_counter() - t0)
@@ -382,6 +437,7 @@ class Dashboard(pn.viewable.Viewer):
                 card("(b) Eigenvalue spectrum", self.spectrum),
                 sizing_mode="stretch_width",
             ),
+            card("(f) Stability map: click to set λ_M and χ_BM", self.map_view),
             sizing_mode="stretch_width",
         )
         tabs = pn.Tabs(

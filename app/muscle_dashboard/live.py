@@ -1,203 +1,226 @@
-"""Figures that update in place: a HoloViews DynamicMap fed through a Pipe.
+"""Figures drawn once by HoloViews, then updated by replacing their data sources' columns.
 
-Replacing a pane's HoloViews object rebuilds the whole Bokeh figure (0.3-1 s per figure
-here); sending the new object through a ``Pipe`` into a ``DynamicMap`` only updates the
-figure's data sources, title and ranges. Three HoloViews 1.23 behaviours make a naive
-DynamicMap show something other than a fresh render of the same object, and
-:func:`install` corrects them for this process:
+Each live view is a :class:`StreamedFigure`: its first :class:`~muscle_core.figures.PlotData`
+is drawn by :func:`muscle_core.figures.plot` (a HoloViews overlay with one element per
+layer) into a Panel pane. A later PlotData of the same kind has the same layers, so the
+figure's structure is already on screen: :meth:`StreamedFigure.show` writes the new
+columns into the ``ColumnDataSource`` of each layer's glyph and sets the title, axis
+ranges, ticks and colour range. Layers whose columns are the same objects as the ones
+shown are skipped (a lambda_M move re-sends only the force-length marker, not the curves).
 
-* ranges: without ``framewise`` every frame keeps the first frame's axis ranges, so
-  ``xlim``/``ylim`` of later objects are ignored. Element types get ``framewise=True``.
-* layers that vanish: an annotation (VSpan, VLine, ...) present in an earlier frame but
-  not in the current one stays visible with its old position (glyph layers are hidden,
-  annotations are not). An overlay hook hides them.
-* hover columns: after the first frame the data sources of overlaid elements lose the
-  extra columns (e.g. the spectrum's Re/Im/mode) their hover tooltips read. The hook
-  puts them back from the current element.
+Why not HoloViews' own update path (a DynamicMap fed by a Pipe)? It re-derives ranges,
+styles, legends and every glyph's data for every layer on every update, which cost
+0.2-0.5 s per slider move here (benchmarks/app_update.py), and in HoloViews 1.23 needed
+several corrections (framewise ranges, annotations left behind, hover columns dropped,
+a new glyph for every new legend label). Streaming columns keeps every guarantee of a
+fresh render (``tests/app/test_app_live.py`` compares the two) at a fraction of the cost.
 
-It also removes a cost: after every update HoloViews reads ``renderer.data_source`` on
-every renderer of the figure; on annotations that raises an AttributeError whose
-message Bokeh builds with difflib over all property names (about 2 ms each, for every
-layer, every update: a third of the update time of the force-length figure). The
-replacement visits only glyph renderers, which is all the original could act on.
-
-``tests/app/test_live.py`` checks that a figure updated in place matches a fresh render.
+Which column of the PlotData feeds which column of a data source is read, once per
+rendered plot, from the element HoloViews drew: a source column of the same name, the
+corners of hv.Rectangles (left, bottom, right, top = its four key dimensions) or a
+style mapped to a column (e.g. ``color="stretch"`` makes a source column ``color``).
+Anything else is refused with an error naming the layer and column.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
 import holoviews as hv
 import panel as pn
-from bokeh.core.properties import value
-from bokeh.models.annotations import Legend
+import param
+from bokeh.core.property.vectorization import Field
+from bokeh.models import ColorMapper
 from bokeh.models.renderers import GlyphRenderer
 
-__all__ = ["LiveFigure", "install", "subplots"]
+from muscle_core import figures
+from muscle_core.figures import PlotData
 
-_ELEMENTS = (
-    "Curve",
-    "Points",
-    "Scatter",
-    "Path",
-    "Rectangles",
-    "VLine",
-    "HLine",
-    "VSpan",
-    "HSpan",
-    "Text",
-    "Area",
-    "Segments",
-)
+__all__ = ["StreamedFigure", "install"]
+
 _installed = False
-_POINTLIKE = (hv.Points, hv.Scatter, hv.Curve)
-
-
-def _glyph_dtype_fix(plot: Any, element: Any) -> None:
-    """HoloViews' dtype_fix_hook (unicode arrays to lists), on glyph renderers only."""
-    try:
-        renderers = plot.handles["plot"].renderers
-    except (KeyError, AttributeError):
-        return
-    for renderer in renderers:
-        if not isinstance(renderer, GlyphRenderer):
-            continue
-        data = getattr(renderer.data_source, "data", None) or {}
-        for key, column in list(data.items()):
-            if getattr(column, "dtype", None) is not None and column.dtype.kind == "U":
-                data[key] = column.tolist()
-
-
-def _sync_overlay(plot: Any, element: Any) -> None:
-    """Overlay hook: hide annotations the frame no longer has; restore hover columns."""
-    if not isinstance(element, hv.Overlay):
-        return
-    current = {id(el) for el in element.values()}
-    for sub in plot.subplots.values():
-        if sub is None:
-            continue
-        shown = id(sub.current_frame) in current
-        glyph = sub.handles.get("glyph")
-        if "glyph_renderer" not in sub.handles and hasattr(glyph, "visible"):
-            if glyph.visible != shown:
-                glyph.visible = shown
-            continue
-        cds = sub.handles.get("cds")
-        frame = sub.current_frame
-        # only point-like glyphs carry hover columns; paths have ragged xs/ys columns
-        if not shown or cds is None or not isinstance(frame, _POINTLIKE) or not cds.data:
-            continue
-        rows = len(next(iter(cds.data.values())))
-        missing = {}
-        for dim in frame.dimensions():
-            name = hv.core.util.dimension_sanitizer(dim.name)
-            if name not in cds.data:
-                values = frame.dimension_values(dim)
-                if len(values) == rows:
-                    missing[name] = values
-        if missing:
-            cds.data.update(missing)
+_CORNER_NAMES = ("left", "bottom", "right", "top")
 
 
 def install() -> None:
-    """Load the Bokeh backend and apply the corrections above (idempotent)."""
+    """Load the Bokeh backend; readable text on a projector (idempotent)."""
     global _installed
     if _installed:
         return
     hv.extension("bokeh", logo=False)
-    import holoviews.plotting.bokeh.element as bokeh_element
-
-    bokeh_element.dtype_fix_hook = _glyph_dtype_fix
-    opts = [getattr(hv.opts, name)(framewise=True) for name in _ELEMENTS]
     # fontscale: axis labels, ticks, titles and legends readable on a projector
-    hv.opts.defaults(
-        hv.opts.Overlay(hooks=[_sync_overlay], fontscale=1.15, fontsize={"title": 11}),
-        *opts,
-        backend="bokeh",
-    )
+    hv.opts.defaults(hv.opts.Overlay(fontscale=1.15, fontsize={"title": 11}), backend="bokeh")
     _installed = True
 
 
-def _identity(data: Any) -> Any:
-    return data
+class _Route:
+    """One layer of one rendered plot: its data source and where each column comes from."""
+
+    __slots__ = ("cds", "layer", "mappers", "sources")
+
+    def __init__(self, layer: str, cds: Any, sources: dict[str, str], mappers: list[Any]):
+        self.layer = layer
+        self.cds = cds
+        self.sources = sources
+        self.mappers = mappers
+
+    def columns(self, data: PlotData) -> dict[str, Any]:
+        cols = data.layers[self.layer]
+        return {name: cols[src] for name, src in self.sources.items()}
 
 
-class LiveFigure:
-    """One figure of the dashboard: ``show(obj)`` puts a new HoloViews object on screen.
+def _column_sources(layer: str, element: Any, cds: Any, glyph: Any, columns: Sequence[str]):
+    """CDS column -> PlotData column of one layer (see the module docstring)."""
+    names = set(cds.data)
+    for prop in glyph.properties_with_values(include_defaults=False).values():
+        if isinstance(prop, Field):
+            names.add(prop.field)
+    aliases: dict[str, str] = {}
+    if isinstance(element, hv.Rectangles):
+        aliases.update(zip(_CORNER_NAMES, (d.name for d in element.kdims), strict=True))
+    style = hv.Store.lookup_options("bokeh", element, "style").kwargs
+    for key, value in style.items():
+        if isinstance(value, str) and value in columns:
+            aliases[key] = value
+    sources = {}
+    for name in sorted(names):
+        src = name if name in columns else aliases.get(name)
+        if src is None or src not in columns:
+            raise ValueError(
+                f"layer {layer!r}: data source column {name!r} has no PlotData column "
+                f"(columns: {', '.join(columns)})"
+            )
+        sources[name] = src
+    return sources
 
-    The first object fixes the kind of figure; later ones must be of the same kind
-    (an Overlay stays an Overlay). ``current`` is the object on screen.
 
-    Layers are matched to the figure's existing glyphs by position: the k-th labelled
-    Curve of the new overlay updates the k-th labelled Curve already drawn. HoloViews
-    matches by (type, group, label) instead, and the figures' labels carry numbers
-    (e.g. the spectrum's "max Re = 1.4 1/s"), so every update would add new glyphs and
-    hide the old ones, without bound. Each layer is therefore relabelled to the label
-    its slot was created with, and the legend is given the true labels afterwards.
+def _mappers(glyph: Any, sub: Any) -> list[Any]:
+    found = [m for m in [sub.handles.get("color_mapper")] if isinstance(m, ColorMapper)]
+    for prop in glyph.properties_with_values(include_defaults=False).values():
+        transform = getattr(prop, "transform", None)
+        if isinstance(transform, ColorMapper) and transform not in found:
+            found.append(transform)
+    return found
+
+
+class _StreamedPane(pn.pane.HoloViews):
+    """A HoloViews pane that refreshes its object (silently) before a new rendering."""
+
+    def _get_model(self, doc: Any, root: Any = None, parent: Any = None, comm: Any = None):
+        hook: Callable[[], None] | None = getattr(self, "_before_render", None)
+        if hook is not None and root is not None:
+            hook()
+        return super()._get_model(doc, root, parent, comm)
+
+
+class StreamedFigure:
+    """One live figure. ``show(data)`` puts a new PlotData (same kind, same layers) on screen.
+
+    ``streams``: HoloViews linked streams (e.g. a Tap) whose source is this figure.
+    ``data`` is what is on screen. A rendering made after some updates (a new browser
+    tab of the same session, a re-rendered layout) draws the current data, not the first.
     """
 
-    def __init__(self, initial: Any, **pane_params: Any) -> None:
+    def __init__(self, data: PlotData, *, streams: Sequence[Any] = (), **pane_params: Any) -> None:
         install()
-        self.current = initial
-        self._slots: dict[tuple[str, bool, int], tuple[str, str]] = {}
-        self._true_labels: dict[int, str] = {}
-        self.pipe = hv.streams.Pipe(data=self._stabilise(initial))
-        self.dmap = hv.DynamicMap(_identity, streams=[self.pipe])
-        self.pane = pn.pane.HoloViews(self.dmap, **pane_params)
+        self.data = data
+        self._streams = list(streams)
+        self._element_data = data
+        self.element = self._build(data)
+        self.pane = _StreamedPane(self.element, **pane_params)
+        self.pane._before_render = self._refresh_element  # type: ignore[attr-defined]
+        # per rendered plot: (plot, routes, the data it shows)
+        self._plots: dict[int, tuple[Any, list[_Route], PlotData]] = {}
 
-    def show(self, obj: Any) -> None:
-        if obj is self.current:
-            return
-        self.current = obj
-        self.pipe.send(self._stabilise(obj))
-        self._fix_legends()
+    def _build(self, data: PlotData) -> Any:
+        element = figures.plot(data)
+        for stream in self._streams:
+            stream.source = element
+        return element
 
-    def _stabilise(self, obj: Any) -> Any:
-        """``obj`` with every layer relabelled to its slot's first label."""
-        if not isinstance(obj, hv.Overlay):
-            return obj
-        seen: dict[tuple[str, bool], int] = {}
-        layers, true_labels = [], {}
-        for el in obj.values():
-            kind = (type(el).__name__, bool(el.label))
-            k = seen.get(kind, 0)
-            seen[kind] = k + 1
-            slot = (*kind, k)
-            group, label = self._slots.setdefault(slot, (el.group, el.label))
-            if (el.group, el.label) != (group, label):
-                true = el.label
-                el = el.relabel(label=label, group=group)
-                true_labels[id(el)] = true
-            layers.append(el)
-        self._true_labels = true_labels
-        return obj.clone(layers) if true_labels else obj
+    def _refresh_element(self) -> None:
+        if self._element_data is not self.data:
+            self._element_data = self.data
+            self.element = self._build(self.data)
+            with param.discard_events(self.pane):
+                self.pane.object = self.element
 
-    def _fix_legends(self) -> None:
-        if not self._true_labels:
-            return
-        for plot, _ in self.pane._plots.values():
-            legends = plot.state.select(type=Legend)
-            for sub in getattr(plot, "subplots", {}).values():
-                true = self._true_labels.get(id(getattr(sub, "current_frame", None)))
-                renderer = getattr(sub, "handles", {}).get("glyph_renderer")
-                if true is None or renderer is None:
-                    continue
-                for legend in legends:
-                    for item in legend.items:
-                        if renderer in item.renderers:
-                            item.label = value(true)
+    # ---- updates ---------------------------------------------------------------------
+    def show(self, data: PlotData) -> None:
+        if data.kind != self.data.kind or tuple(data.layers) != tuple(self.data.layers):
+            raise ValueError(
+                f"data must be a {self.data.kind} PlotData with layers "
+                f"{', '.join(self.data.layers)}; got a {data.kind} one"
+            )
+        self.data = data
+        for plot, routes, shown in self._rendered():
+            self._apply(plot, routes, shown, data)
+
+    def _rendered(self) -> Iterator[tuple[Any, list[_Route], PlotData]]:
+        live = {}
+        for plot, _pane in list(self.pane._plots.values()):
+            key = id(plot)
+            entry = self._plots.get(key)
+            if entry is None or entry[0] is not plot:
+                entry = (plot, self._routes(plot), self._element_data)
+            live[key] = entry
+        self._plots = live
+        yield from list(live.values())
+
+    def _routes(self, plot: Any) -> list[_Route]:
+        drawn = self._element_data
+        keys = list(self.element.keys())
+        if len(keys) != len(drawn.layers):
+            raise ValueError(
+                f"{drawn.kind}: the element has {len(keys)} layers, the data {len(drawn.layers)}"
+            )
+        routes = []
+        for key, layer in zip(keys, drawn.layers, strict=True):
+            sub = plot.subplots[key]
+            cds, glyph = sub.handles["cds"], sub.handles["glyph"]
+            columns = list(drawn.layers[layer])
+            sources = _column_sources(layer, sub.current_frame, cds, glyph, columns)
+            routes.append(_Route(layer, cds, sources, _mappers(glyph, sub)))
+        return routes
+
+    def _apply(self, plot: Any, routes: list[_Route], shown: PlotData, data: PlotData) -> None:
+        for route in routes:
+            if data.layers[route.layer] is not shown.layers[route.layer]:
+                route.cds.data = route.columns(data)
+            if data.clim is not None and data.clim != shown.clim:
+                for mapper in route.mappers:
+                    mapper.update(low=data.clim[0], high=data.clim[1])
+        fig = plot.state
+        if fig.title is not None and fig.title.text != data.title:
+            fig.title.text = data.title
+        for rng, lim in ((fig.x_range, data.xlim), (fig.y_range, data.ylim)):
+            start, end = float(lim[0]), float(lim[1])
+            if (rng.start, rng.end) != (start, end):
+                rng.update(start=start, end=end, reset_start=start, reset_end=end)
+        for axes, ticks, old in (
+            (fig.xaxis, data.xticks, shown.xticks),
+            (fig.yaxis, data.yticks, shown.yticks),
+        ):
+            if ticks is None or ticks == old:
+                continue
+            for axis in axes:
+                axis.ticker.ticks = [float(p) for p, _ in ticks]
+                axis.major_label_overrides = {float(p): str(s) for p, s in ticks}
+        self._plots[id(plot)] = (plot, routes, data)
 
     def bokeh_figures(self) -> list[Any]:
         """The live Bokeh figures (one per rendered document), for tests and benchmarks."""
         return [plot.state for plot, _ in self.pane._plots.values()]
 
+    def glyph_renderers(self) -> list[Any]:
+        return [
+            r for f in self.bokeh_figures() for r in f.renderers if isinstance(r, GlyphRenderer)
+        ]
 
-def subplots(figure: LiveFigure, kind: type) -> list[Any]:
-    """The HoloViews subplots (one per rendered document) now showing a ``kind`` element."""
-    found = []
-    for plot, _ in figure.pane._plots.values():
-        for sub in getattr(plot, "subplots", {}).values():
-            if sub is not None and isinstance(sub.current_frame, kind):
-                found.append(sub)
-    return found
+    def layer_sources(self, layer: str) -> list[Any]:
+        """The data source of ``layer`` in every rendering (for tests)."""
+        out = []
+        for _plot, routes, _shown in self._rendered():
+            out += [r.cds for r in routes if r.layer == layer]
+        return out

@@ -2,9 +2,13 @@
 
 A :class:`Snapshot` freezes the settings at the moment of a control change (the widgets
 keep moving while the worker runs). :func:`compute` turns it into an :class:`Outcome`:
-the HoloViews objects of :mod:`muscle_core.figures` and the numbers of the status panel.
-It skips the figures whose inputs equal what is already on screen and keeps recent
-answers in small process-wide caches (presets and back-and-forth slider moves repeat).
+the :class:`~muscle_core.figures.PlotData` of each view and the numbers of the status
+panel. Everything is cached process-wide by what it depends on: the force-length columns,
+the dips and the critical chi_BM by the muscle alone (a lambda_M move recomputes only the
+marker), the spectrum by muscle, lambda_M and N, the run by every setting. Cached
+columns are shared objects, and a live figure re-sends only the layers whose columns
+changed. :func:`compute_map` makes the stability map, which depends on neither lambda_M
+nor chi_BM.
 
 :class:`Scheduler` numbers the requests, runs at most one at a time per session on a
 thread pool, keeps only the newest waiting request, and hands an outcome to the page
@@ -22,8 +26,11 @@ from concurrent.futures import Executor, Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from muscle_core import figures
 from muscle_core.chain import Chain, SimulationResult, simulate
+from muscle_core.figures import PlotData
 from muscle_core.muscle import CriticalChi, Muscle
 from muscle_core.stability import (
     StabilityReport,
@@ -32,8 +39,9 @@ from muscle_core.stability import (
     report,
     verdict,
 )
+from muscle_core.sweep import stability_map
 
-__all__ = ["EXECUTOR", "Outcome", "Scheduler", "Snapshot", "compute"]
+__all__ = ["EXECUTOR", "Outcome", "Scheduler", "Snapshot", "compute", "compute_map", "map_axes"]
 
 #: Muscle parameters the dashboard controls (all others keep the paper's values)
 MUSCLE_FIELDS = (
@@ -58,20 +66,18 @@ EXECUTOR = ThreadPoolExecutor(max_workers=2, thread_name_prefix="muscle-dashboar
 
 @dataclass(frozen=True)
 class Snapshot:
-    """The settings of one request, immutable. ``shown`` are the keys already on screen."""
+    """The settings of one request, immutable."""
 
     id: int
     muscle: tuple[tuple[str, Any], ...]
     chain: tuple[tuple[str, Any], ...]
-    shown: frozenset[Hashable] = frozenset()
 
     @classmethod
-    def of(cls, rid: int, muscle: Muscle, chain: Chain, shown: frozenset = frozenset()):
+    def of(cls, rid: int, muscle: Muscle, chain: Chain) -> Snapshot:
         return cls(
             rid,
             tuple((k, getattr(muscle, k)) for k in MUSCLE_FIELDS),
             tuple((k, getattr(chain, k)) for k in CHAIN_FIELDS),
-            shown,
         )
 
     def build(self) -> Chain:
@@ -82,10 +88,19 @@ class Snapshot:
     def lambda_m(self) -> float:
         return float(dict(self.chain)["lambda_m"])
 
+    @property
+    def chi_bm(self) -> float:
+        return float(dict(self.muscle)["chi_bm"])
+
     # Each view depends on part of the settings; its key says which.
     @property
+    def hill(self) -> tuple[tuple[str, Any], ...]:
+        """The muscle settings without chi_BM (critical chi_BM and the map ignore it)."""
+        return tuple((k, v) for k, v in self.muscle if k != "chi_bm")
+
+    @property
     def force_length_key(self) -> Hashable:
-        return ("force_length", self.muscle, self.lambda_m)
+        return ("force_length", self.muscle)
 
     @property
     def spectrum_key(self) -> Hashable:
@@ -96,15 +111,22 @@ class Snapshot:
     def run_key(self) -> Hashable:
         return ("run", self.muscle, self.chain)
 
+    @property
+    def map_key(self) -> Hashable:
+        return ("map", self.hill, dict(self.chain)["segments"])
+
 
 @dataclass
 class Outcome:
-    """Everything one request produced. Figures are None when the screen already has them."""
+    """Everything one request produced: the views' PlotData and the status numbers.
+
+    ``trajectories`` has no time marker (the player sets it).
+    """
 
     snapshot: Snapshot
-    force_length: Any = None
-    spectrum: Any = None
-    trajectories: Any = None
+    force_length: PlotData | None = None
+    spectrum: PlotData | None = None
+    trajectories: PlotData | None = None
     result: SimulationResult | None = None
     report: StabilityReport | None = None
     verdict: Verdict | None = None
@@ -145,10 +167,12 @@ class _LRU:
             self._data.clear()
 
 
-# Figures are a few hundred kB each; a run at N = 1000 is about 5 MB.
+# Figure columns are a few kB (a few MB for trajectories at N = 1000); a run at N = 1000
+# is about 5 MB.
 FIGURES = _LRU(64)
 RUNS = _LRU(12)
 MUSCLE_FACTS = _LRU(64)
+MAPS = _LRU(16)
 
 
 def _timed(timings: dict[str, float], name: str, fn: Callable[[], Any]) -> Any:
@@ -167,46 +191,70 @@ def compute(snap: Snapshot) -> Outcome:
         chain = snap.build()
         muscle = chain.muscle
         tm = out.timings
-        out.critical, out.dips = _timed(
+        out.critical = _timed(
             tm,
-            "muscle",
+            "critical_chi",
+            lambda: MUSCLE_FACTS.get(("critical", snap.hill), muscle.critical_chi),
+        )
+        out.dips = _timed(tm, "dips", lambda: MUSCLE_FACTS.get(("dips", snap.muscle), muscle.dips))
+        out.re_msk = muscle.re_msk
+        base = _timed(
+            tm,
+            "force_length",
             lambda: MUSCLE_FACTS.get(
-                ("facts", snap.muscle), lambda: (muscle.critical_chi(), muscle.dips())
+                snap.force_length_key,
+                lambda: figures.force_length_data(muscle, critical=out.critical, dips=out.dips),
             ),
         )
-        out.re_msk = muscle.re_msk
-        if snap.force_length_key not in snap.shown:
-            out.force_length = _timed(
-                tm,
-                "force_length",
-                lambda: FIGURES.get(
-                    snap.force_length_key, lambda: figures.force_length(muscle, chain.lambda_m)
-                ),
-            )
+        out.force_length = figures.with_lambda_m(base, chain.lambda_m)
         out.report = _timed(tm, "report", lambda: report(chain))
-        if snap.spectrum_key not in snap.shown:
-            out.spectrum = _timed(
-                tm,
-                "spectrum",
-                lambda: FIGURES.get(snap.spectrum_key, lambda: figures.spectrum(chain)),
-            )
+        out.spectrum = _timed(
+            tm,
+            "spectrum",
+            lambda: FIGURES.get(snap.spectrum_key, lambda: figures.spectrum_data(chain)),
+        )
         out.result = _timed(tm, "simulate", lambda: RUNS.get(snap.run_key, lambda: simulate(chain)))
-        if snap.run_key not in snap.shown:
-            # the marker layer is moved frame by frame by the player; start it at t = 0
-            out.trajectories = _timed(
-                tm,
-                "trajectories",
-                lambda: FIGURES.get(
-                    ("trajectories", snap.run_key),
-                    lambda: figures.trajectories(out.result, 0.0),
-                ),
-            )
-        out.verdict = verdict(out.result)
-        out.growth_measured = measured_growth_rate(out.result)
+        result = out.result
+        out.trajectories = _timed(
+            tm,
+            "trajectories",
+            lambda: FIGURES.get(
+                ("trajectories", snap.run_key), lambda: figures.trajectory_data(result)
+            ),
+        )
+        out.verdict = verdict(result)
+        out.growth_measured = measured_growth_rate(result)
     except Exception as exc:  # a bad combination must not take the session down
         out.error = f"{type(exc).__name__}: {exc}"
     out.timings["compute"] = time.perf_counter() - t0
     return out
+
+
+def map_axes(snap: Snapshot, critical: CriticalChi) -> tuple[np.ndarray, np.ndarray]:
+    """The map's grid: lambda_M over the curve family's domain (within Chain's bounds) in
+    steps of 0.01; chi_BM from 0 to 0.003, or to about twice the critical chi_BM (at most
+    0.01, the slider's end) when that is larger, in 61 steps."""
+    muscle = dict(snap.muscle)
+    lo, hi = Muscle(curves=muscle["curves"]).family.domain
+    c_lo, c_hi = Chain.param.lambda_m.bounds
+    lo, hi = max(lo, c_lo), min(hi, c_hi)
+    lam = np.linspace(lo, hi, round((hi - lo) / 0.01) + 1)
+    top = 0.003
+    if 1.5 * critical.chi > top:
+        top = min(0.01, math.ceil(2.0 * critical.chi / 0.001) * 0.001)
+    return lam, np.linspace(0.0, top, 61)
+
+
+def compute_map(snap: Snapshot) -> PlotData:
+    """The stability map's columns for these settings (without the current marker)."""
+
+    def make() -> PlotData:
+        chain = snap.build()
+        critical = MUSCLE_FACTS.get(("critical", snap.hill), chain.muscle.critical_chi)
+        lam, chi = map_axes(snap, critical)
+        return figures.map_data(stability_map(chain, lambda_m=lam, chi_bm=chi))
+
+    return MAPS.get(snap.map_key, make)
 
 
 class Scheduler:

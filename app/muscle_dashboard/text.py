@@ -53,3 +53,17 @@ length. Fig. 3: Hill only at $\lambda_M$ = 0.85, 1.15, 1.45. Fig. 6: the same wi
 $\chi_{BM}$ = 0.0015. Fig. 7: $\lambda_M$ = 1.15 for several $\chi_{BM}$ around
 $\chi_{crit}$; Fig. 5b: the total curve for several $\chi_{BM}$.
 """
+
+MAP = r"""
+<b>(f) Stability map.</b> The linear growth rate $\max\mathrm{Re}\,\omega$ of the damped
+spectrum over $\lambda_M$ and $\chi_{BM}$, for the other settings as chosen
+(<span style="color:#c62828">red</span> grows, <span style="color:#1f5fbf">blue</span>
+decays; signed-log colours). The black line is the dip edge,
+$(1-\chi_{BM})H'(\lambda) + \chi_{BM}F_{NH}'(\lambda) = 0$ with $H = aF_A F_V(0) + F_P$:
+below it the uniform stretch is unstable, and above the dashed
+$\chi_{crit}$ no dip is left on $\lambda \ge 1$. Grey: the dip below $\lambda = 1$,
+where $F_{NH} = 0$ and no $\chi_{BM}$ helps. Purple: the published fit has
+$F_A(\lambda) < 0$ there, so $\partial F/\partial\dot\varepsilon < 0$, the damping is
+negative and the chain is unstable although the curve rises (an artefact of the fit at
+the ends of its domain). The yellow dot is the current setting; click anywhere to move it.
+"""

@@ -1,15 +1,15 @@
-"""The views (a)-(e): each shows objects made by muscle_core.figures, nothing else.
+"""The views (a)-(f): each shows PlotData made by muscle_core.figures, nothing else.
 
-A run arrives once per request and is drawn through :class:`~.live.LiveFigure` (data
-sources updated in place). The player then moves through the run's stored frames; a
-frame only changes the chain's bars and the trajectory marker, so those two are
-patched directly in the live Bokeh models (a few columns and one number per frame)
-instead of going through a HoloViews update (4x the server time per frame).
+Every view is a :class:`~.live.StreamedFigure`: drawn once by HoloViews, then updated by
+replacing the columns of its data sources. A run arrives once per request; the player
+then moves through the run's stored frames, and a frame changes only the chain's bars,
+its title and the trajectory marker.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Any
 
 import holoviews as hv
@@ -18,12 +18,13 @@ import param
 
 from muscle_core import figures
 from muscle_core.chain import SimulationResult
+from muscle_core.figures import PlotData
 
-from .live import LiveFigure, subplots
+from .live import StreamedFigure
 
-__all__ = ["ChainView", "FigureView", "TrajectoryView", "explain"]
+__all__ = ["ChainView", "FigureView", "MapView", "TrajectoryView", "explain"]
 
-_PLOT = {"sizing_mode": "stretch_width", "min_height": 380}
+_PLOT: dict[str, Any] = {"sizing_mode": "stretch_width", "min_height": 380}
 
 
 def explain(text: str, **params: Any) -> pn.pane.LaTeX:
@@ -40,19 +41,19 @@ def explain(text: str, **params: Any) -> pn.pane.LaTeX:
 class FigureView(pn.viewable.Viewer):
     """A live figure with its explanation."""
 
-    def __init__(self, initial: Any, text: str, **params: Any) -> None:
+    def __init__(self, initial: PlotData, text: str, **params: Any) -> None:
         super().__init__(**params)
-        self.figure = LiveFigure(initial, **_PLOT)
+        self.figure = StreamedFigure(initial, **_PLOT)
         self.text = explain(text)
 
-    def update(self, obj: Any) -> None:
-        """Show ``obj`` (None: keep what is on screen)."""
-        if obj is not None:
-            self.figure.show(obj)
+    def update(self, data: PlotData | None) -> None:
+        """Show ``data`` (None: keep what is on screen)."""
+        if data is not None:
+            self.figure.show(data)
 
     @property
-    def current(self) -> Any:
-        return self.figure.current
+    def current(self) -> PlotData:
+        return self.figure.data
 
     def __panel__(self) -> pn.viewable.Viewable:
         return pn.Column(self.figure.pane, self.text, sizing_mode="stretch_width")
@@ -61,11 +62,57 @@ class FigureView(pn.viewable.Viewer):
 class TrajectoryView(FigureView):
     """(d) Fig. 3 style trajectories; ``mark(t)`` moves the current-frame marker."""
 
+    def __init__(self, data: PlotData, text: str, time: float | None = None, **params: Any) -> None:
+        super().__init__(figures.with_time(data, time), text, **params)
+        self.base = data
+
+    def update(self, data: PlotData | None, time: float | None = None) -> None:
+        """A new run's trajectories (without marker), marked at ``time``."""
+        if data is not None:
+            self.base = data
+            self.figure.show(figures.with_time(data, time))
+
     def mark(self, time: float) -> None:
-        for sub in subplots(self.figure, hv.VLine):
-            span = sub.handles.get("glyph")
-            if span is not None and span.location != time:
-                span.location = time
+        if self.figure.data.layers["marker"]["t"][:1].tolist() != [time]:
+            self.figure.show(figures.with_time(self.base, time))
+
+
+class MapView(FigureView):
+    """(f) The stability map; a click on it calls ``on_pick(lambda_m, chi_bm)``."""
+
+    def __init__(
+        self,
+        initial: PlotData,
+        text: str,
+        on_pick: Callable[[float, float], None],
+        key: Any = None,
+        **params: Any,
+    ) -> None:
+        pn.viewable.Viewer.__init__(self, **params)
+        self.tap = hv.streams.Tap(x=None, y=None)
+        self.base = initial
+        self.key = key
+        self.figure = StreamedFigure(initial, streams=[self.tap], **{**_PLOT, "min_height": 420})
+        self.text = explain(text)
+        self._on_pick = on_pick
+        self.tap.add_subscriber(self._tapped)
+
+    def _tapped(self, x: float | None = None, y: float | None = None, **_: Any) -> None:
+        if x is None or y is None or not (math.isfinite(x) and math.isfinite(y)):
+            return
+        self._on_pick(float(x), float(y))
+
+    def set_map(self, data: PlotData, key: Any) -> None:
+        """A new map (other muscle settings or N); keeps the current marker."""
+        self.base, self.key = data, key
+        current = self.figure.data.layers["current"]
+        lam, chi = current["lambda_m"], current["chi_bm"]
+        if len(lam):
+            data = figures.with_current(data, float(lam[0]), float(chi[0]))
+        self.figure.show(data)
+
+    def mark(self, lambda_m: float, chi_bm: float) -> None:
+        self.figure.show(figures.with_current(self.base, lambda_m, chi_bm))
 
 
 #: playback speed (multiple of muscle time) -> label
@@ -82,7 +129,8 @@ class ChainView(pn.viewable.Viewer):
     def __init__(self, result: SimulationResult, **params: Any) -> None:
         super().__init__(**params)
         self.result = result
-        self.figure = LiveFigure(self._element(0), **{**_PLOT, "min_height": 260})
+        self._clim = figures.stretch_range(result)
+        self.figure = StreamedFigure(self._frame(0), **{**_PLOT, "min_height": 260})
         n = result.t.size
         self.player = pn.widgets.Player(
             label="Frame",
@@ -111,9 +159,8 @@ class ChainView(pn.viewable.Viewer):
         self._retime()
         self._show_readout()
 
-    def _element(self, frame: int) -> Any:
-        data = figures.chain_data(self.result, frame)
-        return figures.chain_element(data) * figures.chain_masses(data)
+    def _frame(self, frame: int) -> PlotData:
+        return figures.chain_frame(self.result, frame, clim=self._clim)
 
     def _retime(self, *_: Any) -> None:
         """Interval and step so that playback runs at ``speed`` times muscle time."""
@@ -124,15 +171,17 @@ class ChainView(pn.viewable.Viewer):
         self.player.param.update(interval=max(round(interval * step), 1), step=step)
 
     def _on_player(self, event: Any) -> None:
+        # (a change from the browser arrives inside Panel's hold of the document)
         self.frame = int(event.new)
         self.show_frame(self.frame)
 
     def set_run(self, result: SimulationResult) -> None:
-        """A new run: redraw through HoloViews, keep the player where it was."""
+        """A new run: its frame at the player's position (kept if the run is as long)."""
         self.result = result
+        self._clim = figures.stretch_range(result)
         n = result.t.size
         frame = min(self.player.value, n - 1)
-        self.figure.show(self._element(frame))
+        self.figure.show(self._frame(frame))
         if self.player.value != frame:
             self.player.value = frame
         self.player.end = n - 1
@@ -141,26 +190,9 @@ class ChainView(pn.viewable.Viewer):
         self._show_readout()
 
     def show_frame(self, frame: int) -> None:
-        """Patch the bars' data source for one frame (no HoloViews update)."""
+        """Stream one frame's bars, masses and title."""
         frame = max(0, min(int(frame), self.result.t.size - 1))
-        data = figures.chain_data(self.result, frame)
-        parts = {hv.Rectangles: figures.chain_element(data), hv.Points: figures.chain_masses(data)}
-        for kind, element in parts.items():
-            for sub in subplots(self.figure, kind):
-                cds = sub.handles.get("cds")
-                if cds is None:
-                    continue
-                # what HoloViews' own update computes for this glyph: its data, then
-                # the style mappings (e.g. the colour column from the stretch)
-                style = sub.style[sub.cyclic_index]
-                new, _, style = sub.get_data(element, sub.current_ranges, style)
-                sub._apply_transforms(element, new, sub.current_ranges, style)
-                cds.data = dict(new)
-        title = hv.Store.lookup_options("bokeh", parts[hv.Rectangles], "plot").kwargs.get("title")
-        if title:
-            for fig in self.figure.bokeh_figures():
-                if fig.title is not None and fig.title.text != title:
-                    fig.title.text = title
+        self.figure.show(self._frame(frame))
         self._show_readout(frame)
 
     def _show_readout(self, frame: int | None = None) -> None:

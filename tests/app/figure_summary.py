@@ -1,11 +1,12 @@
-"""What a Bokeh figure shows: title, axis ranges, visible layers and their data, legend."""
+"""What a Bokeh figure shows: title, axis ranges and ticks, visible layers and their data,
+colour ranges, legend."""
 
 from __future__ import annotations
 
 from typing import Any
 
 import numpy as np
-from bokeh.models import GlyphRenderer, Legend
+from bokeh.models import ColorMapper, FixedTicker, GlyphRenderer, Legend
 
 
 def _column(value: Any) -> Any:
@@ -17,11 +18,32 @@ def _column(value: Any) -> Any:
             flat = np.asarray(value, dtype=float).ravel()
         except (TypeError, ValueError):
             return tuple(str(v) for v in arr.ravel())
-    return ("len", flat.size, "sum", round(float(np.nansum(flat)), 9))
+    # the sum, and a position-weighted sum that sees the order (e.g. a flipped image)
+    weights = np.arange(1, flat.size + 1)
+    return (
+        "len",
+        flat.size,
+        "sum",
+        round(float(np.nansum(flat)), 9),
+        "wsum",
+        round(float(np.nansum(flat * weights)), 6),
+    )
+
+
+def _ticks(axes: Any) -> Any:
+    out = []
+    for axis in axes:
+        if isinstance(axis.ticker, FixedTicker):
+            labels = {round(float(k), 9): v for k, v in axis.major_label_overrides.items()}
+            out.append(
+                (tuple(round(float(t), 9) for t in axis.ticker.ticks), sorted(labels.items()))
+            )
+    return out
 
 
 def summary(fig: Any) -> dict[str, Any]:
     layers = []
+    mappers = set()
     for r in fig.renderers:
         if isinstance(r, GlyphRenderer):
             if r.visible:
@@ -32,6 +54,13 @@ def summary(fig: Any) -> dict[str, Any]:
                         tuple(sorted((k, _column(v)) for k, v in data.items())),
                     )
                 )
+                for prop in r.glyph.properties_with_values(include_defaults=False).values():
+                    transform = getattr(prop, "transform", None)
+                    if isinstance(transform, ColorMapper):
+                        mappers.add((round(transform.low, 9), round(transform.high, 9)))
+                mapper = getattr(r.glyph, "color_mapper", None)
+                if isinstance(mapper, ColorMapper):
+                    mappers.add((round(mapper.low, 9), round(mapper.high, 9)))
         elif getattr(r, "visible", True):
             props = tuple(
                 (k, repr(getattr(r, k)))
@@ -48,6 +77,8 @@ def summary(fig: Any) -> dict[str, Any]:
         "title": fig.title.text if fig.title is not None else None,
         "x_range": (round(fig.x_range.start, 9), round(fig.x_range.end, 9)),
         "y_range": (round(fig.y_range.start, 9), round(fig.y_range.end, 9)),
+        "ticks": (_ticks(fig.xaxis), _ticks(fig.yaxis)),
         "layers": sorted(layers),
+        "colour_ranges": sorted(mappers),
         "legend": legend,
     }

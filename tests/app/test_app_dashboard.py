@@ -9,11 +9,11 @@ from concurrent.futures import Future
 
 import numpy as np
 import pytest
-from bokeh.models import GlyphRenderer, Span
+from bokeh.models import GlyphRenderer
 from muscle_dashboard import dashboard as dashboard_module
 from muscle_dashboard import runner
 
-from muscle_core import Chain, Muscle, figures, simulate
+from muscle_core import Chain, Muscle, simulate
 from muscle_core.stability import damped_spectrum, undamped_spectrum
 
 
@@ -33,12 +33,17 @@ def _columns(fig, *names):
     ]
 
 
-def _spans(fig, dimension):
-    return [
-        r.location
-        for r in fig.renderers
-        if isinstance(r, Span) and r.visible and r.dimension == dimension
-    ]
+def _layer(view, name):
+    """The data of layer ``name`` of a view's (single) live figure."""
+    (cds,) = view.figure.layer_sources(name)
+    return cds.data
+
+
+def _marker(view, layer="lambda_m", column="stretch"):
+    """Where a vertical marker line stands (its x), or None if it has no points."""
+    xs = set(np.asarray(_layer(view, layer)[column], float).tolist())
+    assert len(xs) <= 1, xs
+    return xs.pop() if xs else None
 
 
 def test_lambda_m_change_redraws_every_view(dashboard):
@@ -63,18 +68,19 @@ def test_lambda_m_change_redraws_every_view(dashboard):
     assert max(shown.real) > 0 > max(damped_spectrum(Chain(Muscle(), lambda_m=0.85)).real)
 
     # (a) the lambda_M marker moved
-    assert 1.15 in _spans(_figure(dashboard.force_length), "height")
+    assert _marker(dashboard.force_length) == 1.15
 
-    # (d) the trajectories are the new run's stretches (NaN-separated paths)
+    # (d) the trajectories are the new run's stretches (NaN-separated curves)
     run = simulate(Chain(Muscle(), lambda_m=1.15, segments=17))
     ys = np.concatenate(
-        [
-            np.concatenate([np.asarray(y, float) for y in d["ys"]])
-            for d in _columns(_figure(dashboard.trajectories), "ys")
-        ]
+        [np.asarray(_layer(dashboard.trajectories, f"bin{k}")["stretch"], float) for k in range(8)]
     )
     ys = ys[np.isfinite(ys)]
     np.testing.assert_allclose(np.sort(ys), np.sort(run.stretch.ravel()), rtol=1e-9)
+
+    # (f) the map's marker is at the new setting
+    current = _layer(dashboard.map_view, "current")
+    assert (list(current["lambda_m"]), list(current["chi_bm"])) == ([1.15], [0.0])
 
     # (c) the chain's bars: lengths l_i l_s, all of them adding up to lambda_M L_opt
     quad = _columns(_figure(dashboard.chain_view), "left", "right")[0]
@@ -110,14 +116,15 @@ def test_player_moves_chain_marker_and_readout(dashboard):
     result = dashboard.current.result
     dashboard.chain_view.player.value = 120
     t = float(result.t[120])
-    assert _spans(_figure(dashboard.trajectories), "height") == [pytest.approx(t)]
+    assert _marker(dashboard.trajectories, "marker", "t") == pytest.approx(t)
     quad = _columns(_figure(dashboard.chain_view), "left", "right")[0]
-    np.testing.assert_allclose(quad["right"], figures.chain_data(result, 120)["x1"])
+    # the bars' right edges: the cumulative segment lengths l_i l_s at that frame
+    np.testing.assert_allclose(quad["right"], np.cumsum(result.stretch[120] * 0.3 / 17), rtol=1e-12)
     assert 'data-frame="120"' in dashboard.chain_view.readout.object
     # a new run keeps the player's frame and puts the marker at that frame's time
     dashboard.chain.seed = 3
     assert dashboard.chain_view.player.value == 120
-    assert _spans(_figure(dashboard.trajectories), "height") == [pytest.approx(t)]
+    assert _marker(dashboard.trajectories, "marker", "t") == pytest.approx(t)
 
 
 def test_perturb_again_draws_a_new_start(dashboard):
@@ -205,11 +212,11 @@ def test_newest_request_wins_and_loading_shows(document):
     assert len(pool.jobs) == 1
     pool.finish(0)  # the 1.45 run ends: stale, not shown; the 0.85 one starts
     assert dash.verdict == "splits"
-    assert 1.45 not in _spans(_figure(dash.force_length), "height")
+    assert _marker(dash.force_length) == 1.15  # still the first, shown, request's
     assert len(pool.jobs) == 2 and dash.spinner.visible
     pool.finish(1)
     assert dash.verdict == "stable"
-    assert _spans(_figure(dash.force_length), "height") == [0.85]
+    assert _marker(dash.force_length) == 0.85
     assert not dash.spinner.visible and not dash.force_length.figure.pane.loading
     assert dash.scheduler.superseded == 2  # 1.3 never ran, 1.45 was never shown
 
