@@ -503,6 +503,11 @@ class BokehSession:
         if reply is None or reply.header["msgtype"] != "PULL-DOC-REPLY":
             raise ProtocolFailure(f"expected PULL-DOC-REPLY, got {reply and reply.header}")
         _walk_models(reply.content["doc"], self.models)
+        if not reply.content["doc"].get("roots"):
+            raise ProtocolFailure(
+                "the server sent an empty document: the app raised while building it "
+                "(see the server log)"
+            )
         for mid, m in self.models.items():
             a = m["attributes"]
             if m["name"] == "Slider" and not a.get("disabled") and a.get("visible", True):

@@ -41,7 +41,7 @@ from typing import Any
 
 import numpy as np
 import psutil
-from harness import REPO, BokehSession, LabServer, percentile, slider_value
+from harness import REPO, BokehSession, LabServer, ProtocolFailure, percentile, slider_value
 
 RESULTS = REPO / "benchmarks" / "results"
 MB = 1024 * 1024
@@ -119,6 +119,8 @@ def _environment(server: LabServer) -> dict[str, Any]:
 async def _one_update(
     session: BokehSession, rng: np.random.Generator, settle: float, timeout: float
 ):
+    if not session.sliders:
+        raise ProtocolFailure("the document has no slider to move")
     slider = session.sliders[int(rng.integers(0, len(session.sliders)))]
     value = slider_value(slider, rng)
     answer = await session.set_and_wait(slider.id, "value", value, settle=settle, timeout=timeout)

@@ -9,6 +9,7 @@ import asyncio
 import json
 import re
 import subprocess
+import time
 
 import psutil
 import pytest
@@ -18,11 +19,23 @@ from harness import BokehSession, LabServer, ProtocolFailure, image_command, ima
 pytestmark = pytest.mark.slow
 
 SECRET = "cookie-secret-for-tests-0123456789abcdef"
+TOKEN_SECONDS = 20
 PASSWORD = "Lab Pass-42"  # mixed case and a space: Panel's env-var path would lower-case it
 
 
 def _run(coro):
     return asyncio.run(coro)
+
+
+def _in_log(server, pattern, timeout=10.0):
+    """Whether the server's log shows ``pattern`` (it may be written just after the fact)."""
+    rx = re.compile(pattern)
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if rx.search(server.log()):
+            return True
+        time.sleep(0.1)
+    return False
 
 
 # ------------------------------------------------------------- the image as it is
@@ -52,6 +65,20 @@ def test_liveness_and_app_answer(image_default):
     assert "muscle-core" in r.text
     r = requests.get(f"{base}/", timeout=30, allow_redirects=False)
     assert r.status_code in (301, 302) and r.headers["Location"].endswith("/app")
+
+
+def test_the_served_document_is_the_dashboard(lab_server):
+    """A page and a liveness answer are not enough: Panel serves both for a broken app."""
+
+    async def pull():
+        session = BokehSession(lab_server.base_url, origin=lab_server.origin)
+        await session.open(timeout=120)
+        await session.close()
+        return session
+
+    session = _run(pull())
+    assert len(session.sliders) >= 2, "no sliders: the dashboard did not build"
+    assert session.answer_ids, "no status panel (css class status-panel) in the document"
 
 
 def test_the_running_server_has_the_image_flags(image_default):
@@ -114,7 +141,9 @@ async def _ws_first_message(server, token):
 
 @pytest.fixture(scope="module")
 def short_token_server():
-    server = LabServer(env={"PANEL_SESSION_TOKEN_EXPIRATION": "3"})
+    # Long enough for the page (the token is made when the request starts building the
+    # document, which takes seconds), short enough to wait out in a test.
+    server = LabServer(env={"PANEL_SESSION_TOKEN_EXPIRATION": str(TOKEN_SECONDS)})
     with server:
         yield server
     server.cleanup()
@@ -132,11 +161,9 @@ def test_fresh_signed_token_opens_the_session(short_token_server):
 
 def test_expired_token_is_refused(short_token_server):
     token = _page_token(short_token_server)
-    import time
-
-    time.sleep(4)  # PANEL_SESSION_TOKEN_EXPIRATION=3
+    time.sleep(TOKEN_SECONDS + 1)
     assert _run(_ws_first_message(short_token_server, token)) is None
-    assert "Token is expired" in short_token_server.log()
+    assert _in_log(short_token_server, "Token is expired")
 
 
 def test_forged_unsigned_token_is_refused(short_token_server):
@@ -144,7 +171,7 @@ def test_forged_unsigned_token_is_refused(short_token_server):
 
     forged = generate_jwt_token(generate_session_id(), secret_key=None, signed=False)
     assert _run(_ws_first_message(short_token_server, forged)) is None
-    assert "invalid signature" in short_token_server.log()
+    assert _in_log(short_token_server, "invalid signature")
 
 
 def test_secret_key_is_not_on_the_command_line(short_token_server):
@@ -276,7 +303,7 @@ def test_prefix_and_xheaders_for_a_reverse_proxy():
         # --use-xheaders: the server logs (and sees) the client address the proxy forwards.
         r = requests.get(f"{base}/nope", timeout=10, headers={"X-Forwarded-For": "203.0.113.7"})
         assert r.status_code == 404
-        assert re.search(r"404 GET /muscle/nope \(203\.0\.113\.7\)", server.log())
+        assert _in_log(server, r"404 GET /muscle/nope \(203\.0\.113\.7\)"), server.log()[-2000:]
         root = f"http://127.0.0.1:{server.port}"
         assert requests.get(f"{root}/app", timeout=10).status_code == 404
         df = server.dockerfile
