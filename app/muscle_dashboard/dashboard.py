@@ -424,20 +424,21 @@ class Dashboard(pn.viewable.Viewer):
 
         live_tab = pn.Column(
             pn.Row(
-                # the verdict needs less room than the curve and its legend
+                # the verdict needs less room than the map beside it: a click on the map
+                # changes the verdict in view
                 card(
                     "(e) Status", self.status, explain(text.STATUS), width=560, sizing_mode="fixed"
                 ),
-                card("(a) Force-length", self.force_length),
+                card("(f) Stability map: click to set λ_M and χ_BM", self.map_view),
                 sizing_mode="stretch_width",
             ),
+            card("(a) Force-length", self.force_length),
             card("(c) The chain", self.chain_view, explain(text.CHAIN)),
             pn.Row(
                 card("(d) Stretch trajectories", self.trajectories),
                 card("(b) Eigenvalue spectrum", self.spectrum),
                 sizing_mode="stretch_width",
             ),
-            card("(f) Stability map: click to set λ_M and χ_BM", self.map_view),
             sizing_mode="stretch_width",
         )
         tabs = pn.Tabs(

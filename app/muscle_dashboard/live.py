@@ -128,7 +128,9 @@ class StreamedFigure:
         self._streams = list(streams)
         self._element_data = data
         self.element = self._build(data)
-        self.pane = _StreamedPane(self.element, **pane_params)
+        # linked_axes=False: Panel would otherwise share the ranges of figures whose axes
+        # have the same dimension (stretch is x here and y in the trajectories)
+        self.pane = _StreamedPane(self.element, linked_axes=False, **pane_params)
         self.pane._before_render = self._refresh_element  # type: ignore[attr-defined]
         # per rendered plot: (plot, routes, the data it shows)
         self._plots: dict[int, tuple[Any, list[_Route], PlotData]] = {}

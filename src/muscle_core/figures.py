@@ -943,9 +943,9 @@ def chain_view(result: SimulationResult, frame: int) -> hv.Overlay:
 # the lambda_M x chi_BM stability map (dashboard)
 
 #: growth-rate scale of the map's colours, 1/s: linear inside about +-MAP_SCALE
-MAP_SCALE = 0.1
+MAP_SCALE = 0.05
 #: growth rates beyond +-MAP_LIMIT (1/s) take the end colours of the scale
-MAP_LIMIT = 100.0
+MAP_LIMIT = 10.0
 #: the layers of :func:`map_data`, bottom to top
 MAP_LAYERS = (
     "growth",
@@ -1010,13 +1010,9 @@ def map_data(
     negative = _clip_intervals(smap.negative_damping, x_lo, x_hi)
     unremovable = _clip_intervals(smap.unremovable, x_lo, x_hi)
     notes_x, notes_y, notes_t = [], [], []
-    for a, b in negative:
-        notes_x.append(0.5 * (a + b))
-        notes_y.append(y_hi - 0.03 * (y_hi - y_lo))
-        notes_t.append("F_A < 0")
     if smap.critical_stretch is not None and smap.critical_chi < y_hi:
         notes_x.append(float(smap.critical_stretch))
-        notes_y.append(smap.critical_chi + 0.09 * (y_hi - y_lo))
+        notes_y.append(smap.critical_chi + 0.08 * (y_hi - y_lo))
         notes_t.append(f"χ_crit = {smap.critical_chi:.3g}")
     layers: dict[str, Columns] = {
         "growth": {
@@ -1034,16 +1030,14 @@ def map_data(
         "notes": _notes(notes_x, notes_y, notes_t),
     }
     limit = float(asinh_scale(MAP_LIMIT, MAP_SCALE))
-    title = (
-        f"Linear growth rate (1/s), N = {smap.segments}: red grows, blue decays; "
-        f"critical χ_BM = {smap.critical_chi:.3g}"
-    )
+    title = f"Linear growth rate, N = {smap.segments}: red grows, blue decays"
     data = PlotData(
         "stability_map",
         layers,
         title,
         (x_lo, x_hi),
-        (y_lo, y_hi),
+        # a margin below chi_BM = 0, so that a marker there is seen whole
+        (y_lo - 0.04 * (y_hi - y_lo), y_hi),
         clim=(-limit, limit),
         extra={"cticks": tuple(asinh_ticks(MAP_LIMIT, MAP_SCALE))},
     )
@@ -1120,10 +1114,16 @@ def map_plot(data: PlotData) -> hv.Overlay:
             "ylabel": "χ_BM: base-material fraction",
             "xlim": data.xlim,
             "ylim": data.ylim,
-            "legend_position": "bottom_right",
+            "legend_position": "bottom",
             "fontsize": {"legend": 8},
         },
-        bokeh={"height": 420, "responsive": True, "tools": ["tap"], "yformatter": "%.4f"},
+        bokeh={
+            "height": 470,
+            "responsive": True,
+            "tools": ["tap"],
+            "yformatter": "%.4f",
+            "legend_cols": 3,
+        },
         mpl={"fig_inches": (8.0, 4.5), "aspect": 8.0 / 4.5},
     )
 

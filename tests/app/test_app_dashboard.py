@@ -240,3 +240,22 @@ def test_dashboard_module_has_no_physics():
     src = inspect.getsource(dashboard_module)
     for forbidden in ("np.linalg", "solve_ivp", "np.gradient", "sqrt("):
         assert forbidden not in src
+
+
+def test_every_figure_keeps_its_own_axis_ranges(dashboard):
+    """No view shares a range with another (Panel links axes of the same dimension)."""
+    dashboard.chain.lambda_m = 1.3
+    views = {
+        "force_length": (dashboard.force_length, (0.4, 1.75)),
+        "trajectories": (dashboard.trajectories, (0.0, dashboard.chain.t_end)),
+        "chain": (dashboard.chain_view, (-0.02 * 1.3 * 0.3, 1.02 * 1.3 * 0.3)),
+        "map": (dashboard.map_view, (0.395, 1.755)),
+    }
+    for name, (view, xlim) in views.items():
+        fig = _figure(view)
+        data = view.figure.data
+        assert (fig.x_range.start, fig.x_range.end) == pytest.approx(xlim), name
+        assert (fig.x_range.start, fig.x_range.end) == pytest.approx(data.xlim), name
+        assert (fig.y_range.start, fig.y_range.end) == pytest.approx(data.ylim), name
+    ranges = [r for v, _ in views.values() for r in (_figure(v).x_range, _figure(v).y_range)]
+    assert len({id(r) for r in ranges}) == len(ranges)

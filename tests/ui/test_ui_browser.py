@@ -34,6 +34,39 @@ TITLES = """() => {
 }"""
 
 
+# Page coordinates of the data point (x, y) in the figure whose title starts with prefix.
+PLOT_POINT = """([prefix, x, y]) => {
+  const all = [], seen = new Set();
+  const walk = (v) => {
+    if (!v || seen.has(v)) return;
+    seen.add(v); all.push(v);
+    for (const c of (v.child_views ?? [])) walk(c);
+  };
+  for (const r of Object.values(Bokeh.index)) walk(r);
+  const v = all.find((v) => v.model && v.model.title && v.frame &&
+                            String(v.model.title.text).startsWith(prefix));
+  if (!v) return null;
+  const box = (v.canvas_view ? v.canvas_view.el : v.el).getBoundingClientRect();
+  return {x: box.left + v.frame.x_scale.compute(x), y: box.top + v.frame.y_scale.compute(y)};
+}"""
+
+# The (lambda_m, chi_bm) columns of every one-row data source (the map's current marker).
+MARKERS = """() => {
+  const out = [];
+  for (const doc of Bokeh.documents) {
+    const models = doc._all_models ? [...doc._all_models.values()] : [...doc.all_models];
+    for (const m of models) {
+      const d = m.data;
+      if (!d) continue;
+      const get = (k) => (d instanceof Map ? d.get(k) : d[k]);
+      const x = get('lambda_m'), y = get('chi_bm');
+      if (x && y && x.length === 1) out.push([x[0], y[0]]);
+    }
+  }
+  return out;
+}"""
+
+
 def open_page(page, url):
     page.goto(url)
     page.wait_for_selector(".status[data-verdict]")
@@ -124,4 +157,23 @@ def test_a_bad_url_parameter_shows_a_message_and_the_page_works(page, server):
     assert "chi_bm=2" not in page.url
     type_into(page, "lambda_m", 1.15)
     wait_verdict(page, "splits")
+    assert page.console_errors == []
+
+
+def test_clicking_the_stability_map_sets_the_sliders_and_the_status(page, server):
+    open_page(page, server + "?lambda_m=0.85")
+    wait_verdict(page, "stable")
+    page.locator(".status").first.scroll_into_view_if_needed()
+    args = ["Linear growth rate", 1.15, 0.0002]
+    page.wait_for_function(f"() => ({PLOT_POINT})({args!r}) !== null")
+    at = page.evaluate(PLOT_POINT, args)
+    page.mouse.click(at["x"], at["y"])
+    # on the dip, below its edge: the run splits
+    wait_verdict(page, "splits")
+    box = page.locator(".ctl-lambda_m input.bk-input").first
+    assert box.input_value() == "1.150"
+    chi = float(page.locator(".ctl-chi_bm input.bk-input").first.input_value())
+    assert chi == pytest.approx(0.0002, abs=2.5e-5)  # one pixel is ~1e-5 of chi_BM
+    page.wait_for_function("() => location.search.includes('lambda_m=1.15')")
+    assert [1.15, pytest.approx(chi, abs=1e-12)] in page.evaluate(MARKERS)
     assert page.console_errors == []
