@@ -29,8 +29,8 @@ test: setup chromium
 	if [ $$rc -eq 5 ]; then echo "pytest collected no tests" >&2; exit 1; fi; exit $$rc
 
 lint: setup
-	$(BIN)/ruff check src app tests benchmarks
-	$(BIN)/ruff format --check src app tests benchmarks
+	$(BIN)/ruff check src app tests benchmarks deploy
+	$(BIN)/ruff format --check src app tests benchmarks deploy
 	$(BIN)/mypy
 
 bench: setup
