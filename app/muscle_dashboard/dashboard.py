@@ -114,8 +114,14 @@ class Dashboard(pn.viewable.Viewer):
         self.chain_view = ChainView(first.result)
         self.chain_view.player.param.watch(self._on_frame, "value")
         snap = first.snapshot
-        self.map_view = MapView(compute_map(snap), text.MAP, self.pick, key=snap.map_key)
-        self.map_view.mark(snap.lambda_m, snap.chi_bm)
+        try:
+            first_map = compute_map(snap)
+        except Exception as exc:  # keep the session: show the default muscle's map instead
+            refusals.append(f"could not compute the stability map ({type(exc).__name__}: {exc})")
+            snap = Snapshot.of(0, Muscle(), Chain())
+            first_map = compute_map(snap)
+        self.map_view = MapView(first_map, text.MAP, self.pick, key=snap.map_key)
+        self.map_view.mark(first.snapshot.lambda_m, first.snapshot.chi_bm)
         self._map_wanted = snap.map_key
         self._map_latest = 0
         self.status = pn.pane.HTML(
@@ -358,7 +364,7 @@ class Dashboard(pn.viewable.Viewer):
         self.figures_button = pn.widgets.Button(
             label="Prepare figures (PNG)",
             sizing_mode="stretch_width",
-            description="Draws the four live figures with matplotlib, in the background.",
+            description="Draws the five live figures with matplotlib, in the background.",
         )
         self.figures_button.on_click(self._prepare_figures)
         self.figures_download = pn.widgets.FileDownload(
@@ -384,7 +390,9 @@ class Dashboard(pn.viewable.Viewer):
         self.figures_button.loading = True
         self.figures_download.visible = False
         run = self.current.id
-        future = export.submit_figures(result, self.chain_view.player.value)
+        future = export.submit_figures(
+            result, self.chain_view.player.value, self.map_view.figure.data
+        )
         future.add_done_callback(lambda f: self._dispatch(partial(self._figures_ready, run, f)))
 
     def _figures_ready(self, run: int, future: Future) -> None:

@@ -22,6 +22,7 @@ import numpy as np
 
 import muscle_core
 from muscle_core.chain import SimulationResult
+from muscle_core.figures import PlotData
 from muscle_core.stability import measured_growth_rate, report, verdict
 
 __all__ = ["attributes", "figures_zip", "submit_figures", "to_csv", "to_dataset", "to_netcdf"]
@@ -96,8 +97,13 @@ def to_netcdf(result: SimulationResult) -> bytes:
     return buf.getvalue()
 
 
-def figures_zip(result: SimulationResult, frame: int) -> bytes:
-    """The four live figures of this run as PNGs in one zip (runs in the worker)."""
+def figures_zip(
+    result: SimulationResult, frame: int, stability_map: PlotData | None = None
+) -> bytes:
+    """The live figures of this run as PNGs in one zip (runs in the worker).
+
+    ``stability_map``: the map's columns as shown (they take ~0.1 s to recompute).
+    """
     import holoviews as hv
     import holoviews.plotting.mpl
 
@@ -110,6 +116,8 @@ def figures_zip(result: SimulationResult, frame: int) -> bytes:
         "trajectories.png": figures.trajectories(result, float(result.t[frame])),
         "chain.png": figures.chain_view(result, frame),
     }
+    if stability_map is not None:
+        objs["stability_map.png"] = figures.plot(stability_map)
     renderer = hv.Store.renderers["matplotlib"].instance(dpi=120, fig="png")
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as zf:
@@ -122,7 +130,9 @@ def figures_zip(result: SimulationResult, frame: int) -> bytes:
 _POOL: ProcessPoolExecutor | None = None
 
 
-def submit_figures(result: SimulationResult, frame: int) -> Future:
+def submit_figures(
+    result: SimulationResult, frame: int, stability_map: PlotData | None = None
+) -> Future:
     """Start :func:`figures_zip` in the PNG worker process; returns its future."""
     global _POOL
     if _POOL is None:
@@ -135,4 +145,4 @@ def submit_figures(result: SimulationResult, frame: int) -> Future:
             initializer=site.addsitedir,
             initargs=(_APP_DIR,),
         )
-    return _POOL.submit(figures_zip, result, frame)
+    return _POOL.submit(figures_zip, result, frame, stability_map)

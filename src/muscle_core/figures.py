@@ -1071,7 +1071,8 @@ def map_plot(data: PlotData) -> hv.Overlay:
             "cticks": cticks,
             "clabel": "growth rate (1/s)",
         },
-        mpl={"clabel": "growth rate (1/s), asinh scale", "cbar_ticks": cticks},
+        # (a raster keeps square data units in matplotlib unless told otherwise)
+        mpl={"clabel": "growth rate (1/s)", "cbar_ticks": cticks, "aspect": 8.0 / 4.5},
     )
     layers: list[Any] = [
         image,

@@ -49,10 +49,20 @@ def test_netcdf_round_trip(result):
 def test_png_figures_come_from_a_separate_process(result):
     from PIL import Image
 
-    data = export.submit_figures(result, 50).result(timeout=300)
+    from muscle_core import figures
+    from muscle_core.sweep import stability_map
+
+    shown = figures.map_data(stability_map(result.chain), 1.2, 0.0005)
+    data = export.submit_figures(result, 50, shown).result(timeout=300)
     with zipfile.ZipFile(io.BytesIO(data)) as zf:
         names = sorted(zf.namelist())
-        assert names == ["chain.png", "force_length.png", "spectrum.png", "trajectories.png"]
+        assert names == [
+            "chain.png",
+            "force_length.png",
+            "spectrum.png",
+            "stability_map.png",
+            "trajectories.png",
+        ]
         for name in names:
             img = Image.open(io.BytesIO(zf.read(name)))
             assert img.format == "PNG" and img.width > 300 and img.height > 100
