@@ -145,6 +145,22 @@ class ModelControls(pn.viewable.Viewer):
             # stable hooks for the browser tests and for custom CSS
             widget.css_classes = [*widget.css_classes, f"ctl-{name}"]
 
+    def release(self) -> None:
+        """Drop the JS callbacks Panel registered for these widgets (call when the page ends).
+
+        Panel 1.9's editable sliders register a jscallback in ``panel.links.Callback.registry``,
+        a WeakKeyDictionary keyed by the slider's text box, whose entry holds the slider,
+        which (through its watchers) holds the text box again: the key never dies, and
+        with it the widgets, the model they are linked to and so the whole dashboard of an
+        ended session (about 6 MB each, benchmarks/results/load_churn*.json).
+        """
+        from panel.links import Callback, Link
+
+        for widget in self.widgets.values():
+            for part in widget.select():
+                Callback.registry.pop(part, None)
+                Link.registry.pop(part, None)
+
     def _next_seed(self, _event: Any = None) -> None:
         self.chain.seed = (self.chain.seed + 1) % 2**32
 

@@ -145,6 +145,12 @@ class Dashboard(pn.viewable.Viewer):
         self.muscle.param.watch(self._changed, list(MUSCLE_FIELDS))
         self.chain.param.watch(self._changed, list(CHAIN_FIELDS))
         self.show_messages(refusals)
+        if self._doc is not None and self._doc.session_context is not None:
+            self._doc.on_session_destroyed(self.release)
+
+    def release(self, *_: Any) -> None:
+        """Let an ended session's dashboard be freed (see ModelControls.release)."""
+        self.controls.release()
 
     # ---- requests ---------------------------------------------------------------------
     def _changed(self, *events: Any) -> None:

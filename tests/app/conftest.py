@@ -26,4 +26,5 @@ def dashboard(document):
     dash = Dashboard(executor=None)
     # in the document, as served: updates then go through pn.io.hold and Bokeh's freeze
     document.add_root(pn.Column(*dash.sidebar(), *dash.main()).get_root(document))
-    return dash
+    yield dash
+    dash.release()  # as when a served session ends

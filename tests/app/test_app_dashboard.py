@@ -259,3 +259,20 @@ def test_every_figure_keeps_its_own_axis_ranges(dashboard):
         assert (fig.y_range.start, fig.y_range.end) == pytest.approx(data.ylim), name
     ranges = [r for v, _ in views.values() for r in (_figure(v).x_range, _figure(v).y_range)]
     assert len({id(r) for r in ranges}) == len(ranges)
+
+
+def test_an_ended_session_frees_its_dashboard():
+    """Nothing process-wide keeps a dashboard alive once its page has gone."""
+    import gc
+    import weakref
+
+    from muscle_dashboard.dashboard import Dashboard
+
+    dash = Dashboard(executor=None)
+    dash.chain.lambda_m = 1.2
+    ref = weakref.ref(dash)
+    dash.release()  # what the session-destroyed callback does
+    del dash
+    gc.collect()
+    assert ref() is None
+    # (without release(), Panel 1.9.4's editable sliders' jscallbacks keep it alive)
