@@ -665,7 +665,7 @@ def spectrum_data(chain: Chain) -> PlotData:
         "unstable_note": _notes([edge * 0.5], [edge * 0.97], ["unstable: Re ω > 0"]),
     }
     title = (
-        f"Eigenvalues, λ_M = {chain.lambda_m:.3g}, N = {chain.segments}, "
+        f"λ_M = {chain.lambda_m:.3g}, N = {chain.segments}, "
         f"χ_BM = {_fmt(chain.muscle.chi_bm)}: " + ("stable" if rep.stable else "unstable")
     ) + (
         f"\nmax Re ω: damped {_rate(rep.growth_rate_predicted)}, "

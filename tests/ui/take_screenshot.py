@@ -1,7 +1,8 @@
 """Take the README screenshot: ``python tests/ui/take_screenshot.py [docs/screenshot.png]``.
 
 Serves the app on a free port, opens it in Debian's Chromium at lambda_M = 1.15 (on the
-dip), moves the player to t = 3 s, where the chain has split, and saves the page.
+dip), moves the player to t = 3 s, where the chain has split, and saves the whole
+dashboard (status, stability map, force-length, chain, trajectories, spectrum).
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ ARGS = [
 ]
 
 
-def main(out: str = "docs/screenshot.png", width: int = 1600, height: int = 1860) -> None:
+def main(out: str = "docs/screenshot.png", width: int = 1600, height: int = 2480) -> None:
     import requests
     from playwright.sync_api import sync_playwright
 
