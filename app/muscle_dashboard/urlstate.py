@@ -18,7 +18,7 @@ import param
 
 from muscle_core.chain import Chain
 from muscle_core.muscle import Muscle
-from muscle_core.validation import coerce
+from muscle_core.validation import MODEL_PARAMETERS, coerce
 
 __all__ = ["URL_FIELDS", "DashboardLimits", "parse", "rewrite", "split_query", "sync"]
 
@@ -32,20 +32,24 @@ class DashboardLimits(param.Parameterized):
     )
 
 
-#: URL query name -> (owner class, parameter name); the names are the paper's
+#: URL query name -> (owner class, parameter name); the names are the paper's. The
+#: physical constants and the frame count stay out of links: the dashboard keeps them.
 URL_FIELDS: dict[str, tuple[type[param.Parameterized], str]] = {
-    "lambda_m": (Chain, "lambda_m"),
-    "chi_bm": (Muscle, "chi_bm"),
-    "segments": (Chain, "segments"),
-    "kappa_ratio": (Muscle, "kappa_ratio"),
-    "activation": (Muscle, "activation"),
-    "curves": (Muscle, "curves"),
-    "lame": (Muscle, "lame"),
-    "nu": (Muscle, "nu"),
-    "model": (Chain, "model"),
-    "perturbation": (Chain, "perturbation"),
-    "t_end": (Chain, "t_end"),
-    "seed": (Chain, "seed"),
+    name: (MODEL_PARAMETERS[name], name)
+    for name in (
+        "lambda_m",
+        "chi_bm",
+        "segments",
+        "kappa_ratio",
+        "activation",
+        "curves",
+        "lame",
+        "nu",
+        "model",
+        "perturbation",
+        "t_end",
+        "seed",
+    )
 }
 
 

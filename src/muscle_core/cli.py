@@ -20,30 +20,13 @@ from . import __version__
 from .chain import MAX_SEGMENTS, Chain, simulate
 from .integrate import METHODS
 from .muscle import Muscle
-from .validation import allowed, coerce
+from .validation import MODEL_PARAMETERS, allowed, coerce
 
 __all__ = ["build_chain", "main"]
 
-#: option -> (owner class, parameter name)
+#: option -> (owner class, parameter name): --lambda-m sets Chain.lambda_m, and so on
 MODEL_OPTIONS: dict[str, tuple[type[param.Parameterized], str]] = {
-    "--lambda-m": (Chain, "lambda_m"),
-    "--segments": (Chain, "segments"),
-    "--chi-bm": (Muscle, "chi_bm"),
-    "--kappa-ratio": (Muscle, "kappa_ratio"),
-    "--nu": (Muscle, "nu"),
-    "--activation": (Muscle, "activation"),
-    "--curves": (Muscle, "curves"),
-    "--lame": (Muscle, "lame"),
-    "--perturbation": (Chain, "perturbation"),
-    "--seed": (Chain, "seed"),
-    "--t-end": (Chain, "t_end"),
-    "--frames": (Chain, "frames"),
-    "--model": (Chain, "model"),
-    "--f0": (Muscle, "f0"),
-    "--length": (Muscle, "length"),
-    "--eps0": (Muscle, "eps0"),
-    "--sigma0": (Muscle, "sigma0"),
-    "--density": (Muscle, "density"),
+    "--" + name.replace("_", "-"): (owner, name) for name, owner in MODEL_PARAMETERS.items()
 }
 
 UNITS = {"t_end": "s", "f0": "N", "length": "m", "eps0": "1/s", "sigma0": "Pa", "density": "kg/m^3"}
