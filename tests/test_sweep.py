@@ -545,6 +545,8 @@ def test_netcdf_with_either_engine(engine, tmp_path, monkeypatch):
 
     if engine == "h5netcdf" and importlib.util.find_spec("h5py") is None:
         pytest.skip("h5py is not installed: h5netcdf cannot write")
+    if engine == "netcdf4" and importlib.util.find_spec("netCDF4") is None:
+        pytest.skip("netCDF4 is not installed (the test extra installs it)")
     monkeypatch.setattr(sw, "netcdf_engine", lambda: engine)
     ds = ensemble_map({"lambda_m": [0.85, 1.15]}, 1, Chain(**SMALL), workers=1)
     back = load(save(ds, tmp_path / "e.nc"))

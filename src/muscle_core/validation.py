@@ -19,29 +19,27 @@ __all__ = ["MODEL_PARAMETERS", "allowed", "check", "coerce"]
 
 #: every model setting by its paper name -> the class that declares it, in the order a
 #: user meets them (the chain's geometry first, then the material, then the constants)
-MODEL_PARAMETERS: dict[str, type[param.Parameterized]] = {
-    name: owner
-    for name, owner in [
-        ("lambda_m", Chain),
-        ("segments", Chain),
-        ("chi_bm", Muscle),
-        ("kappa_ratio", Muscle),
-        ("nu", Muscle),
-        ("activation", Muscle),
-        ("curves", Muscle),
-        ("lame", Muscle),
-        ("perturbation", Chain),
-        ("seed", Chain),
-        ("t_end", Chain),
-        ("frames", Chain),
-        ("model", Chain),
-        ("f0", Muscle),
-        ("length", Muscle),
-        ("eps0", Muscle),
-        ("sigma0", Muscle),
-        ("density", Muscle),
-    ]
-}
+_ORDER: list[tuple[str, type[param.Parameterized]]] = [
+    ("lambda_m", Chain),
+    ("segments", Chain),
+    ("chi_bm", Muscle),
+    ("kappa_ratio", Muscle),
+    ("nu", Muscle),
+    ("activation", Muscle),
+    ("curves", Muscle),
+    ("lame", Muscle),
+    ("perturbation", Chain),
+    ("seed", Chain),
+    ("t_end", Chain),
+    ("frames", Chain),
+    ("model", Chain),
+    ("f0", Muscle),
+    ("length", Muscle),
+    ("eps0", Muscle),
+    ("sigma0", Muscle),
+    ("density", Muscle),
+]
+MODEL_PARAMETERS: dict[str, type[param.Parameterized]] = dict(_ORDER)
 
 
 def allowed(p: param.Parameter) -> str:

@@ -62,11 +62,6 @@ def test_twenty_sessions_opened_and_closed_are_cleaned_up(churn):
     assert churn["cleaned_up"], churn["sessions_after_cleanup"]  # ... and Bokeh destroyed them
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="the dashboard's sessions stay reachable after Bokeh destroys them (~6 MB each; "
-    "benchmarks/results/load_churn.json, load_churn_objects.json); remove this mark when fixed",
-)
 def test_twenty_sessions_opened_and_closed_leave_memory_within_50_mb(churn):
     assert churn["rss_growth_within_50mb"], churn["rss_by_sessions_done_mb"]
 
