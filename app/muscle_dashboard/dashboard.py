@@ -41,6 +41,7 @@ from .runner import (
     Snapshot,
     compute,
     compute_map,
+    is_cached,
 )
 from .status import headline, status_html
 from .views import ChainView, FigureView, MapView, TrajectoryView, explain
@@ -51,12 +52,18 @@ log = logging.getLogger("muscle_dashboard")
 
 _DEFAULT = object()
 _OVERLAY_DELAY_MS = 250  # show the loading overlay only for updates slower than this
+_COMPUTING = '<div class="status" data-verdict="computing"><b>Computing these settings…</b></div>'
 
 PAPER_FIGURES = ("Fig. 3", "Fig. 6", "Fig. 7", "Fig. 5b")
 
 
 class Dashboard(pn.viewable.Viewer):
-    """The whole page. ``location``: Panel's Location to sync with (None: no URL)."""
+    """The whole page. ``location``: Panel's Location to sync with (None: no URL).
+
+    ``defer_first``: compute settings that are not cached yet on the executor, after the
+    page is drawn (default: when served and an executor is set); False computes them
+    before drawing, as the in-process tests do.
+    """
 
     last_update_ms = param.Number(default=None, allow_None=True, doc="Last server update, ms.")
 
@@ -67,6 +74,7 @@ class Dashboard(pn.viewable.Viewer):
         chain: Chain | None = None,
         location: Any = None,
         executor: Executor | object | None = _DEFAULT,
+        defer_first: bool | None = None,
         **params: Any,
     ) -> None:
         super().__init__(**params)
@@ -98,12 +106,26 @@ class Dashboard(pn.viewable.Viewer):
             executor=EXECUTOR if executor is _DEFAULT else executor,  # type: ignore[arg-type]
             dispatch=self._dispatch,
         )
-        first = compute(Snapshot.of(0, self.muscle, self.chain))
-        if first.error:
-            # settings that cannot be computed (from a link): fall back to the defaults
-            refusals.append(f"could not compute these settings ({first.error}); showing defaults")
-            self._reset()
-            first = compute(Snapshot.of(0, self.muscle, self.chain))
+        wanted = Snapshot.of(0, self.muscle, self.chain)
+        served = self._doc is not None and self._doc.session_context is not None
+        if defer_first is None:
+            defer_first = served and self.scheduler.executor is not None
+        # Settings whose results are not cached (a link to other settings) are computed
+        # off the event loop: the page is drawn from the defaults' results (cached
+        # process-wide after the first page) under the loading overlay, with the status
+        # saying so, and updated when the run is done.
+        self._first_pending = bool(defer_first) and not is_cached(wanted)
+        if self._first_pending:
+            first = compute(Snapshot.of(0, Muscle(), Chain()))
+        else:
+            first = compute(wanted)
+            if first.error:
+                # settings that cannot be computed (from a link): fall back to the defaults
+                refusals.append(
+                    f"could not compute these settings ({first.error}); showing defaults"
+                )
+                self._reset()
+                first = compute(Snapshot.of(0, self.muscle, self.chain))
         self.current: Outcome = first
         self.controls = ModelControls(self.muscle, self.chain)
         self.presets = Presets(self.apply_preset)
@@ -113,19 +135,26 @@ class Dashboard(pn.viewable.Viewer):
         self.trajectories = TrajectoryView(first.trajectories, text.TRAJECTORIES, time=0.0)
         self.chain_view = ChainView(first.result)
         self.chain_view.player.param.watch(self._on_frame, "value")
-        snap = first.snapshot
+        snap = wanted if not self._first_pending else first.snapshot
+        if self._first_pending and is_cached(wanted, stability_map=True):
+            snap = wanted  # the map of the wanted settings is there already
         try:
             first_map = compute_map(snap)
         except Exception as exc:  # keep the session: show the default muscle's map instead
             refusals.append(f"could not compute the stability map ({type(exc).__name__}: {exc})")
             snap = Snapshot.of(0, Muscle(), Chain())
             first_map = compute_map(snap)
-        self.map_view = MapView(first_map, text.MAP, self.pick, key=snap.map_key)
-        self.map_view.mark(first.snapshot.lambda_m, first.snapshot.chi_bm)
+        self.map_view = MapView(
+            first_map,
+            text.MAP,
+            self.pick,
+            key=snap.map_key,
+            current=(first.snapshot.lambda_m, first.snapshot.chi_bm),
+        )
         self._map_wanted = snap.map_key
         self._map_latest = 0
         self.status = pn.pane.HTML(
-            status_html(first),
+            _COMPUTING if self._first_pending else status_html(first),
             css_classes=["status-panel"],
             sizing_mode="stretch_width",
             styles={"font-size": "1.15em"},
@@ -145,8 +174,12 @@ class Dashboard(pn.viewable.Viewer):
         self.muscle.param.watch(self._changed, list(MUSCLE_FIELDS))
         self.chain.param.watch(self._changed, list(CHAIN_FIELDS))
         self.show_messages(refusals)
-        if self._doc is not None and self._doc.session_context is not None:
+        if served:
             self._doc.on_session_destroyed(self.release)
+        if self._first_pending:
+            for pane in self._panes():
+                pane.loading = True
+            self.request()
 
     def release(self, *_: Any) -> None:
         """Let an ended session's dashboard be freed (see ModelControls.release)."""
@@ -293,6 +326,16 @@ class Dashboard(pn.viewable.Viewer):
 
     def _deliver(self, out: Outcome) -> None:
         """Show one outcome (on the event loop; only the newest request's)."""
+        if self._first_pending:
+            self._first_pending = False
+            if out.error:
+                # settings that cannot be computed (from a link): fall back to the defaults
+                self.show_messages(
+                    [f"could not compute these settings ({out.error}); showing defaults"]
+                )
+                with self.hold():  # one new request, for the defaults
+                    self._reset()
+                return
         with self._held():
             self._show(out)
 
@@ -477,6 +520,9 @@ class Dashboard(pn.viewable.Viewer):
             main=self.main(),
             header=[self.spinner],
             sidebar_width=400,
+            # Panel's template indicator follows panel.state.busy, which is server-wide
+            # (any session's callback spins every user's); self.spinner is this session's.
+            busy_indicator=None,
         )
         tmpl.config.raw_css.append(_CSS)
         return tmpl

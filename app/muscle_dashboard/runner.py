@@ -41,7 +41,16 @@ from muscle_core.stability import (
 )
 from muscle_core.sweep import stability_map
 
-__all__ = ["EXECUTOR", "Outcome", "Scheduler", "Snapshot", "compute", "compute_map", "map_axes"]
+__all__ = [
+    "EXECUTOR",
+    "Outcome",
+    "Scheduler",
+    "Snapshot",
+    "compute",
+    "compute_map",
+    "is_cached",
+    "map_axes",
+]
 
 #: Muscle parameters the dashboard controls (all others keep the paper's values)
 MUSCLE_FIELDS = (
@@ -150,6 +159,10 @@ class _LRU:
         self._data: OrderedDict[Hashable, Any] = OrderedDict()
         self._lock = threading.Lock()
 
+    def __contains__(self, key: Hashable) -> bool:
+        with self._lock:
+            return key in self._data
+
     def get(self, key: Hashable, make: Callable[[], Any]) -> Any:
         with self._lock:
             if key in self._data:
@@ -228,6 +241,22 @@ def compute(snap: Snapshot) -> Outcome:
         out.error = f"{type(exc).__name__}: {exc}"
     out.timings["compute"] = time.perf_counter() - t0
     return out
+
+
+def is_cached(snap: Snapshot, *, stability_map: bool = False) -> bool:
+    """Whether :func:`compute` (and, with ``stability_map``, :func:`compute_map`) would
+    only read the caches for ``snap``: then it is cheap enough for the event loop."""
+    keys = (
+        (MUSCLE_FACTS, ("critical", snap.hill)),
+        (MUSCLE_FACTS, ("dips", snap.muscle)),
+        (MUSCLE_FACTS, snap.force_length_key),
+        (FIGURES, snap.spectrum_key),
+        (RUNS, snap.run_key),
+        (FIGURES, ("trajectories", snap.run_key)),
+    )
+    if stability_map:
+        keys += ((MAPS, snap.map_key),)
+    return all(key in cache for cache, key in keys)
 
 
 def map_axes(snap: Snapshot, critical: CriticalChi) -> tuple[np.ndarray, np.ndarray]:

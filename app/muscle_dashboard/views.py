@@ -86,13 +86,17 @@ class MapView(FigureView):
         text: str,
         on_pick: Callable[[float, float], None],
         key: Any = None,
+        current: tuple[float, float] | None = None,
         **params: Any,
     ) -> None:
         pn.viewable.Viewer.__init__(self, **params)
         self.tap = hv.streams.Tap(x=None, y=None)
         self.base = initial
         self.key = key
-        self.figure = StreamedFigure(initial, streams=[self.tap], **{**_PLOT, "min_height": 420})
+        # drawn with its marker (``current`` = lambda_M, chi_BM): marking it afterwards
+        # would make the first rendering build the HoloViews element a second time
+        shown = initial if current is None else figures.with_current(initial, *current)
+        self.figure = StreamedFigure(shown, streams=[self.tap], **{**_PLOT, "min_height": 420})
         self.text = explain(text)
         self._on_pick = on_pick
         self.tap.add_subscriber(self._tapped)

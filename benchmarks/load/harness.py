@@ -364,6 +364,11 @@ _COSMETIC_ATTRS = {"css_classes", "stylesheets", "tags", "styles", "loading", "v
 # alert when a setting cannot be computed. Documents without them are answered by
 # the generic rule (last content patch of the burst); see BokehSession.set_and_wait.
 ANSWER_CSS = ("status-panel", "messages")
+# Busy indicators are Panel LoadingSpinners (css class "loader"): the dashboard's own,
+# per session, shown (``visible``) while that session computes; and, in documents that
+# have one, Panel's template indicator, which spins (css class "spin") whenever
+# panel.state.busy is set, i.e. while any session of the server is busy.
+BUSY_CSS = ("loader",)
 
 
 class ProtocolFailure(RuntimeError):
@@ -438,6 +443,13 @@ class BokehSession:
         self._events: asyncio.Queue[tuple[float, list[dict[str, Any]]]] = asyncio.Queue()
         self.closed_by_server = asyncio.Event()
         self.open_seconds: float | None = None
+        # the parts of open_seconds: GET of the page (the server runs the app and renders
+        # the HTML), websocket connect (to the server's ACK), PULL-DOC (the server
+        # serialises the document)
+        self.get_seconds: float | None = None
+        self.connect_seconds: float | None = None
+        self.pull_seconds: float | None = None
+        self.busy_ids: set[str] = set()
         self.trace: list[tuple[float, list[dict[str, Any]]]] | None = None  # set [] to record
 
     # -- framing
@@ -475,6 +487,8 @@ class BokehSession:
         )
         if page.code != 200:
             raise ProtocolFailure(f"GET {self.app_path} answered {page.code}")
+        t_get = time.perf_counter()
+        self.get_seconds = t_get - t0
         match = _TOKEN.search(page.body.decode("utf-8", "replace"))
         if not match:
             raise ProtocolFailure("no session token in the page")
@@ -490,6 +504,8 @@ class BokehSession:
         ack = await asyncio.wait_for(self._read_message(), timeout)
         if ack is None or ack.header["msgtype"] != "ACK":
             raise ProtocolFailure(f"expected ACK, got {ack and ack.header['msgtype']}")
+        t_ack = time.perf_counter()
+        self.connect_seconds = t_ack - t_get
         await self._send("PULL-DOC-REQ", {})
 
         async def pull_reply() -> Any:
@@ -502,6 +518,7 @@ class BokehSession:
         reply = await asyncio.wait_for(pull_reply(), timeout)
         if reply is None or reply.header["msgtype"] != "PULL-DOC-REPLY":
             raise ProtocolFailure(f"expected PULL-DOC-REPLY, got {reply and reply.header}")
+        self.pull_seconds = time.perf_counter() - t_ack
         _walk_models(reply.content["doc"], self.models)
         if not reply.content["doc"].get("roots"):
             raise ProtocolFailure(
@@ -518,6 +535,8 @@ class BokehSession:
             classes = set(a.get("css_classes") or [])
             if classes & set(self.answer_css):
                 self.answer_ids.add(mid)
+            if classes & set(BUSY_CSS):
+                self.busy_ids.add(mid)
         self._reader = asyncio.create_task(self._read_loop())
         ready = {"type": "event", "name": "document_ready", "values": {}}
         await self._send(
@@ -590,10 +609,10 @@ class BokehSession:
         non-cosmetic server patch (text, plot data, ...) of the burst that follows the
         change: collection stops once the server has been quiet
         for ``settle`` seconds after a content patch, or at ``timeout``. A change whose
-        result looks the same sends no content; then the answer is Panel's busy
-        indicator (css class ``loader``) going from ``spin`` back to idle after the
-        server acknowledged the change. That indicator follows ``panel.state.busy``,
-        which is server-wide: it goes idle only when no session is computing.
+        result looks the same sends no content; then the answer is the busy indicator
+        going back to idle after the server acknowledged the change (see
+        ``busy_state``; the dashboard's is per session, Panel's template indicator
+        follows the server-wide ``panel.state.busy``).
         """
         self.drain()
         if self.trace is not None:
@@ -649,10 +668,17 @@ class BokehSession:
             idle=None if by_model else idle,
         )
 
-    @staticmethod
-    def busy_state(event: dict[str, Any]) -> bool | None:
-        """True/False when the event sets Panel's busy indicator spinning/idle, else None."""
-        if event.get("kind") != "ModelChanged" or event.get("attr") != "css_classes":
+    def busy_state(self, event: dict[str, Any]) -> bool | None:
+        """True/False when the event shows a busy indicator working/idle, else None.
+
+        The dashboard's spinner is shown and hidden (``visible``); Panel's template
+        indicator spins and stops (``css_classes``). Both have css class ``loader``.
+        """
+        if event.get("kind") != "ModelChanged":
+            return None
+        if event.get("attr") == "visible" and (event.get("model") or {}).get("id") in self.busy_ids:
+            return bool(event.get("new"))
+        if event.get("attr") != "css_classes":
             return None
         classes = event.get("new") or []
         if "loader" not in classes:

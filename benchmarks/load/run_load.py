@@ -1,6 +1,7 @@
 """Load and soak benchmarks of the lab image's server (loopback only, bounded).
 
     .venv/bin/python benchmarks/load/run_load.py all          # ~3-4 minutes
+    .venv/bin/python benchmarks/load/run_load.py page --pages 10
     .venv/bin/python benchmarks/load/run_load.py concurrent --sessions 20 --duration 30
     .venv/bin/python benchmarks/load/run_load.py churn --sessions 200 --wave 10
     .venv/bin/python benchmarks/load/run_load.py disconnect --clients 5
@@ -10,6 +11,12 @@ image's ENV; port and origin moved to a free loopback port) plus the session-cou
 probe (server_probe.py as --setup), drives it with browser-less Bokeh clients
 (harness.BokehSession) and writes benchmarks/results/load_<scenario>.json.
 
+page        the cost of opening one page: P pages opened one after another (each left
+            open), each's wall time split into GET (the server runs the app and
+            renders the HTML), websocket connect and PULL-DOC (the server serialises
+            the document), the server's own GET time from its access log, and the
+            server CPU seconds the page cost (idle CPU subtracted). The first page of
+            a fresh server (imports, first computations) is reported apart.
 concurrent  N sessions, each moving a random slider to a random on-grid value,
             waiting for the answer, pausing a random think time, for D seconds.
             An update is *answered* when the server has sent the content patch(es)
@@ -32,6 +39,7 @@ import argparse
 import asyncio
 import json
 import platform
+import re
 import sys
 import threading
 import time
@@ -135,6 +143,81 @@ async def _warm_up(server: LabServer) -> None:
     await s.close()
 
 
+# ------------------------------------------------------------------------------- page
+
+_GET_LOG = re.compile(r"200 GET /app\S* \([^)]*\) ([0-9.]+)ms")
+
+
+def _get_times_ms(server: LabServer) -> list[float]:
+    """The server's own duration of every GET of the page (tornado's access log)."""
+    return [float(m[1]) for m in _GET_LOG.finditer(server.log())]
+
+
+async def _open_measured(server: LabServer, idle_rate: float, quiet: float):
+    """Open one session; (session, wall s, server CPU s the page cost)."""
+    cpu0, t0 = server.cpu_seconds(), time.perf_counter()
+    s = BokehSession(server.base_url, origin=server.origin)
+    await s.open(timeout=300)
+    # The page's work ends after document_ready: Panel's onload callbacks (the URL
+    # rewrite) run then. Wait `quiet` s, then subtract the idle CPU of that time.
+    await asyncio.sleep(quiet)
+    cpu = server.cpu_seconds() - cpu0 - idle_rate * (time.perf_counter() - t0)
+    return s, cpu
+
+
+async def _page(server, pages, quiet):
+    t0 = time.perf_counter()
+    first, first_cpu = await _open_measured(server, 0.0, quiet)
+    first_wall = first.open_seconds
+    await first.close()
+    await asyncio.sleep(1.0)
+    cpu0, t1 = server.cpu_seconds(), time.perf_counter()
+    await asyncio.sleep(3.0)
+    idle_rate = (server.cpu_seconds() - cpu0) / (time.perf_counter() - t1)
+    n_get = len(_get_times_ms(server))
+    rows, sessions = [], []
+    for _ in range(pages):
+        s, cpu = await _open_measured(server, idle_rate, quiet)
+        sessions.append(s)
+        rows.append(
+            {
+                "wall_s": _r(s.open_seconds),
+                "get_s": _r(s.get_seconds),
+                "connect_s": _r(s.connect_seconds),
+                "pull_s": _r(s.pull_seconds),
+                "server_cpu_s": _r(cpu),
+                "models": len(s.models),
+            }
+        )
+    get_ms = _get_times_ms(server)[n_get:]
+    for row, ms in zip(rows, get_ms, strict=False):
+        row["server_get_s"] = _r(ms / 1e3)
+    for s in sessions:
+        await s.close()
+
+    def med(key: str) -> float | None:
+        return _r(percentile([r[key] for r in rows if r.get(key) is not None], 50))
+
+    return {
+        "pages": pages,
+        "quiet_after_open_s": quiet,
+        "first_page_wall_s": _r(first_wall),
+        "first_page_server_cpu_s": _r(first_cpu),
+        "server_idle_cpu_percent": _r(100 * idle_rate, 1),
+        "page_wall_s_p50": med("wall_s"),
+        "page_get_s_p50": med("get_s"),
+        "page_server_get_s_p50": med("server_get_s"),
+        "page_connect_s_p50": med("connect_s"),
+        "page_pull_s_p50": med("pull_s"),
+        "page_server_cpu_s_p50": med("server_cpu_s"),
+        "page_server_cpu_s_max": _r(max(r["server_cpu_s"] for r in rows)),
+        "document_models": rows[0]["models"] if rows else None,
+        "pages_detail": rows,
+        "scenario_wall_s": _r(time.perf_counter() - t0, 1),
+        "load_average_at_end": [round(x, 2) for x in psutil.getloadavg()],
+    }
+
+
 # ------------------------------------------------------------------------- concurrent
 
 
@@ -228,6 +311,7 @@ async def _churn(server, sessions, wave, settle, cleanup_timeout, seed):
     await _churn_wave(server, wave, rng, settle)
     warm = await asyncio.to_thread(server.wait_sessions, 0, cleanup_timeout)
     rss_before = server.rss_bytes()
+    malloc_before = _last_record(server, "malloc")
     trajectory = [(0, round(rss_before / MB, 1))]
     done = 0
     failures = 0
@@ -246,10 +330,11 @@ async def _churn(server, sessions, wave, settle, cleanup_timeout, seed):
         cleanup_wait = time.perf_counter() - t_clean
     await asyncio.sleep(2)  # let the destroyed documents' last callbacks finish
     rss_after = server.rss_bytes()
+    malloc_after = _last_record(server, "malloc")
     objects = None
     if server.env.get("MUSCLE_LOAD_PROBE_OBJECTS") == "1":
         await asyncio.sleep(12)  # one more object count, after the cleanup
-        objects = _last_objects(server)
+        objects = _last_record(server, "objects")
     growth = (rss_after - rss_before) / MB
     return {
         "sessions": sessions,
@@ -268,16 +353,18 @@ async def _churn(server, sessions, wave, settle, cleanup_timeout, seed):
         "rss_growth_within_50mb": growth <= 50,
         "rss_by_sessions_done_mb": trajectory,
         "live_objects_after_cleanup": objects,
+        "malloc_before": malloc_before,
+        "malloc_after": malloc_after,
     }
 
 
-def _last_objects(server: LabServer) -> dict[str, int] | None:
-    """The probe's latest count of session-sized objects (MUSCLE_LOAD_PROBE_OBJECTS=1)."""
+def _last_record(server: LabServer, key: str) -> dict[str, Any] | None:
+    """The probe's latest record of kind ``key`` ("objects", "malloc", "tracemalloc")."""
     last = None
     for line in server.probe_file.read_text(encoding="utf-8").splitlines():
         rec = json.loads(line)
-        if "objects" in rec:
-            last = rec["objects"]
+        if key in rec:
+            last = rec[key]
     return last
 
 
@@ -413,7 +500,9 @@ def _print(doc: dict[str, Any]) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    p.add_argument("scenario", choices=["concurrent", "churn", "disconnect", "all"])
+    p.add_argument("scenario", choices=["page", "concurrent", "churn", "disconnect", "all"])
+    p.add_argument("--pages", type=int, default=10)
+    p.add_argument("--quiet", type=float, default=1.0, help="page: s of quiet after open")
     p.add_argument("--sessions", type=int, default=None)
     p.add_argument("--duration", type=float, default=30.0)
     p.add_argument("--think", type=float, nargs=2, default=(0.2, 1.0), metavar=("MIN", "MAX"))
@@ -444,9 +533,11 @@ def main(argv: list[str] | None = None) -> int:
         return None if a.no_save else RESULTS / f"load_{name}{tag}.json"
 
     ok = True
-    todo = ["concurrent", "churn", "disconnect"] if a.scenario == "all" else [a.scenario]
+    todo = ["page", "concurrent", "churn", "disconnect"] if a.scenario == "all" else [a.scenario]
     for name in todo:
-        if name == "concurrent":
+        if name == "page":
+            doc = _run(name, partial(_page, pages=a.pages, quiet=a.quiet), env, out(name))
+        elif name == "concurrent":
             scenario = partial(
                 _concurrent,
                 sessions=a.sessions or 20,
