@@ -31,7 +31,10 @@ COPY app/ app/
 COPY deploy/ deploy/
 
 # A session whose tab is closed is destroyed 10-12 s later (lifetime + sweep): the
-# server's memory tracks the sessions alive at once (benchmarks/load, churn).
+# server's memory tracks the sessions alive at once (benchmarks/load, churn). glibc's
+# malloc: two arenas for the thread pool, and arrays over 128 kB in their own mappings
+# with a fixed threshold, so freed results go back to the system (about 70 MB less at
+# 20 sessions: benchmarks/results/load_churn*.json).
 ENV PATH=/opt/venv/bin:$PATH \
     PYTHONUNBUFFERED=1 \
     PYTHONDONTWRITEBYTECODE=1 \
@@ -48,7 +51,10 @@ ENV PATH=/opt/venv/bin:$PATH \
     PANEL_PREFIX= \
     PANEL_USE_XHEADERS=false \
     PANEL_LOG_LEVEL=info \
-    PANEL_OAUTH_EXPIRY=1
+    PANEL_OAUTH_EXPIRY=1 \
+    MALLOC_ARENA_MAX=2 \
+    MALLOC_MMAP_THRESHOLD_=131072 \
+    MALLOC_TRIM_THRESHOLD_=131072
 # Seconds a new session token may be used to open its session (a duration, not a
 # secret: hadolint's DL3064 matches the word TOKEN in the name).
 # hadolint ignore=DL3064

@@ -2,7 +2,8 @@
 
 In order, each in its own process, each printing its table and writing
 ``benchmarks/results/<name>.json``: spectrum.py, profile_default.py,
-default_run.py (bar (ii) in batches against the load), solvers.py, large.py. The
+default_run.py (bar (ii) in batches against the load), solvers.py, large.py, and
+the sweep (sweep_bench.py) and dashboard-update (app_update.py) benchmarks. The
 full run took 20 minutes on 2 shared cores, most of it the capped naive peer
 (N = 100 and 1000) and N = 10^5; ``--quick`` leaves out N = 1000 and N = 10^5, caps
 the peer at 60 s and runs two batches of bar (ii).
@@ -57,6 +58,8 @@ def main(argv: list[str] | None = None) -> int:
         ["default_run.py", *(["--batches", "2"] if a.quick else [])],
         ["solvers.py", *(["--skip-1000", "--cap", "60"] if a.quick else [])],
         ["large.py", *(["--segments", "10000"] if a.quick else [])],
+        ["sweep_bench.py"],
+        ["app_update.py"],
     ]
     failed = []
     for job in jobs:

@@ -17,11 +17,12 @@ only if it answers the newest request: a stale result never replaces a fresher o
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import threading
 import time
 from collections import OrderedDict
-from collections.abc import Callable, Hashable
+from collections.abc import Callable, Hashable, Mapping
 from concurrent.futures import Executor, Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
@@ -151,41 +152,81 @@ class Outcome:
         return self.snapshot.id
 
 
-class _LRU:
-    """A small thread-safe LRU cache (several sessions share it)."""
+def _nbytes(obj: Any, depth: int = 0) -> int:
+    """Bytes of the arrays a cache entry holds (arrays, xarray objects, and containers
+    or dataclasses of them)."""
+    size = getattr(obj, "nbytes", None)
+    if isinstance(size, int):
+        return size
+    if depth > 4:
+        return 0
+    if isinstance(obj, Mapping):
+        return sum(_nbytes(v, depth + 1) for v in obj.values())
+    if isinstance(obj, list | tuple):
+        return sum(_nbytes(v, depth + 1) for v in obj)
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return sum(_nbytes(getattr(obj, f.name), depth + 1) for f in dataclasses.fields(obj))
+    return 0
 
-    def __init__(self, size: int) -> None:
+
+class _LRU:
+    """A small thread-safe LRU cache (several sessions share it), bounded in entries
+    and in the bytes of the arrays it holds: a lab server's memory must not grow with
+    the settings its students try."""
+
+    def __init__(self, size: int, max_mb: float) -> None:
         self.size = size
-        self._data: OrderedDict[Hashable, Any] = OrderedDict()
+        self.max_bytes = int(max_mb * 2**20)
+        self._data: OrderedDict[Hashable, tuple[Any, int]] = OrderedDict()
+        self._bytes = 0
         self._lock = threading.Lock()
 
     def __contains__(self, key: Hashable) -> bool:
         with self._lock:
             return key in self._data
 
+    def __len__(self) -> int:
+        with self._lock:
+            return len(self._data)
+
+    @property
+    def nbytes(self) -> int:
+        with self._lock:
+            return self._bytes
+
     def get(self, key: Hashable, make: Callable[[], Any]) -> Any:
         with self._lock:
             if key in self._data:
                 self._data.move_to_end(key)
-                return self._data[key]
+                return self._data[key][0]
         value = make()
+        size = _nbytes(value)
+        if size > self.max_bytes:
+            return value  # too big to keep: computed for this request only
         with self._lock:
-            self._data[key] = value
-            while len(self._data) > self.size:
-                self._data.popitem(last=False)
+            if key in self._data:
+                self._bytes -= self._data.pop(key)[1]
+            self._data[key] = (value, size)
+            self._bytes += size
+            while len(self._data) > self.size or self._bytes > self.max_bytes:
+                self._bytes -= self._data.popitem(last=False)[1][1]
         return value
 
     def clear(self) -> None:
         with self._lock:
             self._data.clear()
+            self._bytes = 0
 
 
-# Figure columns are a few kB (a few MB for trajectories at N = 1000); a run at N = 1000
-# is about 5 MB.
-FIGURES = _LRU(64)
-RUNS = _LRU(12)
-MUSCLE_FACTS = _LRU(64)
-MAPS = _LRU(16)
+# Shared by every session of the process. Figure columns are a few kB (3 MB for
+# trajectories at N = 1000); a run at N = 1000 is about 3 MB (stretch and strain rate,
+# 201 frames). 28 MB in all: enough for the presets and a few recent settings, small
+# against a session (~6 MB), and the server's memory does not grow with the settings
+# its users try (benchmarks/load, churn).
+FIGURES = _LRU(64, max_mb=8)
+RUNS = _LRU(12, max_mb=12)
+MUSCLE_FACTS = _LRU(64, max_mb=4)
+MAPS = _LRU(16, max_mb=4)
 
 
 def _timed(timings: dict[str, float], name: str, fn: Callable[[], Any]) -> Any:

@@ -304,11 +304,17 @@ async def _concurrent(server, sessions, duration, think, settle, timeout, seed):
 # ------------------------------------------------------------------------------ churn
 
 
-async def _churn(server, sessions, wave, settle, cleanup_timeout, seed):
+async def _churn(server, sessions, wave, settle, cleanup_timeout, seed, warm_waves=2):
     rng = np.random.default_rng(seed)
-    # Warm-up: imports, first documents, the allocator's first arenas.
+    # Warm-up: imports, first documents, the allocator's first arenas, and the peak
+    # of sessions alive at once that the churn itself reaches (a closed session lives
+    # on for the unused-session lifetime, so wave k+1 overlaps wave k: two waves). The
+    # RSS after one session is kept too ("cold"): the growth from there includes the
+    # memory of those concurrently live sessions, which the allocator keeps.
     await _warm_up(server)
-    await _churn_wave(server, wave, rng, settle)
+    rss_cold = server.rss_bytes()
+    for _ in range(warm_waves):
+        await _churn_wave(server, wave, rng, settle)
     warm = await asyncio.to_thread(server.wait_sessions, 0, cleanup_timeout)
     rss_before = server.rss_bytes()
     malloc_before = _last_record(server, "malloc")
@@ -336,8 +342,13 @@ async def _churn(server, sessions, wave, settle, cleanup_timeout, seed):
         await asyncio.sleep(12)  # one more object count, after the cleanup
         objects = _last_record(server, "objects")
     growth = (rss_after - rss_before) / MB
+    tail = [mb for done_, mb in trajectory if done_ >= sessions // 2]
     return {
         "sessions": sessions,
+        "warm_up_waves": warm_waves,
+        "rss_cold_mb": _r(rss_cold / MB, 1),
+        "rss_growth_from_cold_mb": _r((rss_after - rss_cold) / MB, 1),
+        "rss_growth_second_half_mb": _r(tail[-1] - tail[0], 1) if tail else None,
         "wave": wave,
         "failed_sessions": failures,
         "churn_wall_s": _r(churn_wall, 1),
@@ -414,12 +425,19 @@ async def _disconnect(server, clients, cleanup_timeout, seed):
     rng = np.random.default_rng(seed)
     await _warm_up(server)
     dropped = []
-    for _ in range(clients):
+    for k in range(clients):
         s = BokehSession(server.base_url, origin=server.origin)
         await s.open(timeout=120)
-        slider = s.sliders[int(rng.integers(0, len(s.sliders)))]
+        # the slowest update there is: N near its top (a run and a map not cached yet),
+        # so that the drop lands while the server computes
+        slider = next((x for x in s.sliders if x.title.startswith("N")), None)
+        if slider is None:
+            slider = s.sliders[int(rng.integers(0, len(s.sliders)))]
+            value = slider_value(slider, rng)
+        else:
+            value = slider.end - k * slider.step
         s.drain()
-        sent, _ = await s.change(slider.id, "value", slider_value(slider, rng))
+        sent, _ = await s.change(slider.id, "value", value)
         busy, answered = await s.wait_busy(timeout=30)
         s.abort()
         dropped.append(

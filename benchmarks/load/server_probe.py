@@ -76,6 +76,8 @@ if os.environ.get("MUSCLE_LOAD_PROBE_OBJECTS") == "1":
 # records what that returned to the system. Diagnosis only: the image sets neither.
 def _malloc_stats() -> None:
     import ctypes
+    import gc
+    import sys
     import threading
 
     class _MallInfo2(ctypes.Structure):
@@ -97,6 +99,8 @@ def _malloc_stats() -> None:
             "in_use_mb": info.uordblks / 2**20,
             "free_in_arenas_mb": info.fordblks / 2**20,
             "threads": threading.active_count(),
+            "modules": len(sys.modules),  # lazily imported modules grow RSS once
+            "gc_objects": len(gc.get_objects()),
         },
         "time": time.time(),
     }
