@@ -484,7 +484,14 @@ def test_ctrl_c_stops_the_sweep_and_keeps_the_points_done(where, tmp_path, reque
     cmd = [str(BIN / "muscle-core"), "sweep", "--nonlinear", "--grid", "lambda_m=0.8:1.5:400",
            "--seeds", "2", "--segments", "5", "--t-end", "4", "--frames", "41",
            *executor, "--out", str(out), "--json"]  # fmt: skip
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    # A shell's background job inherits SIGINT ignored, and Python then keeps it so:
+    # give the sweep the default disposition, as a terminal would.
+    proc = subprocess.Popen(
+        cmd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
     seen = bytearray()
 
     def pump():
