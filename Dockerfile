@@ -33,8 +33,8 @@ COPY deploy/ deploy/
 # A session whose tab is closed is destroyed 10-12 s later (lifetime + sweep): the
 # server's memory tracks the sessions alive at once (benchmarks/load, churn). glibc's
 # malloc: two arenas for the thread pool, and arrays over 128 kB in their own mappings
-# with a fixed threshold, so freed results go back to the system (about 70 MB less at
-# 20 sessions: benchmarks/results/load_churn*.json).
+# with a fixed threshold, so freed results go back to the system (churn of 200
+# sessions, 20 alive at once: 267 MB above a cold server without them, 198 MB with).
 ENV PATH=/opt/venv/bin:$PATH \
     PYTHONUNBUFFERED=1 \
     PYTHONDONTWRITEBYTECODE=1 \

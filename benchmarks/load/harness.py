@@ -688,9 +688,18 @@ class BokehSession:
     async def wait_busy(self, timeout: float = 10.0) -> tuple[bool, bool]:
         """Wait for the first server patch after a change (the busy spinner, typically).
 
-        Returns (a patch came, it already held content): (True, False) means the
-        server is working on the change and has not answered yet.
+        Returns (a patch came, it already held the answer): (True, False) means the
+        server is working on the change and has not answered yet. With answer models
+        (``answer_css``) the answer is a content patch of one of them; without, any
+        content patch.
         """
+
+        def answered(events: list[dict[str, Any]]) -> bool:
+            content = [e for e in events if self.is_content(e)]
+            if not self.answer_ids:
+                return bool(content)
+            return bool({(e.get("model") or {}).get("id") for e in content} & self.answer_ids)
+
         deadline = time.perf_counter() + timeout
         while (left := deadline - time.perf_counter()) > 0:
             try:
@@ -698,7 +707,7 @@ class BokehSession:
             except TimeoutError:
                 return False, False
             if events:
-                return True, any(self.is_content(e) for e in events)
+                return True, answered(events)
         return False, False
 
     def abort(self) -> None:

@@ -69,6 +69,7 @@ def test_twenty_sessions_opened_and_closed_leave_memory_within_50_mb(churn):
 def test_client_dropping_mid_computation_leaves_the_server_healthy(probed_server):
     r = asyncio.run(run_load._disconnect(probed_server, clients=2, cleanup_timeout=60, seed=3))
     assert all(d["busy_seen"] for d in r["drops"]), r["drops"]
+    assert r["dropped_while_busy"] >= 1, r["drops"]  # some drop landed mid-computation
     assert r["live"] and r["server_alive"]
     assert r["new_session_answered"]
     assert r["cleaned_up"], r["sessions_after_cleanup"]
