@@ -5,11 +5,10 @@ objects (not read back from the dashboard), and compared with what the live Boke
 figures hold.
 """
 
-from concurrent.futures import Future
-
 import numpy as np
 import pytest
 from bokeh.models import GlyphRenderer
+from manual_executor import ManualExecutor
 from muscle_dashboard import dashboard as dashboard_module
 from muscle_dashboard import runner
 
@@ -178,22 +177,6 @@ def test_solver_failure_is_reported_in_the_status(dashboard, monkeypatch):
     dashboard.chain.lambda_m = 1.2
     assert "FAILED: too much work" in dashboard.status.object
     runner.RUNS.clear()
-
-
-class ManualExecutor:
-    """A thread pool stand-in whose jobs finish only when the test says so."""
-
-    def __init__(self):
-        self.jobs = []
-
-    def submit(self, fn, *args):
-        future = Future()
-        self.jobs.append((future, fn, args))
-        return future
-
-    def finish(self, i):
-        future, fn, args = self.jobs[i]
-        future.set_result(fn(*args))
 
 
 def test_newest_request_wins_and_loading_shows(document):

@@ -5,34 +5,13 @@ overlay, the status saying it is computing) and updated when the wanted settings
 is done; a run that fails falls back to the defaults, visibly.
 """
 
-from concurrent.futures import Future
-
 import numpy as np
 import panel as pn
+from manual_executor import ManualExecutor
 from muscle_dashboard import runner
 from muscle_dashboard.dashboard import Dashboard
 
 from muscle_core import Chain, Muscle, simulate
-
-
-class ManualExecutor:
-    """A thread pool stand-in whose jobs finish only when the test says so."""
-
-    def __init__(self):
-        self.jobs = []
-
-    def submit(self, fn, *args):
-        future = Future()
-        self.jobs.append((future, fn, args))
-        return future
-
-    def waiting(self, fn):
-        return [k for k, (fut, f, _) in enumerate(self.jobs) if f is fn and not fut.done()]
-
-    def finish(self, fn, result=None):
-        (k, *_) = self.waiting(fn)
-        future, f, args = self.jobs[k]
-        future.set_result(f(*args) if result is None else result(*args))
 
 
 def _wanted():

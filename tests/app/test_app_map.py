@@ -5,10 +5,9 @@ closed-form damped spectrum of one chain at a time), not from the vectorised swe
 the map is made of, and not from the dashboard.
 """
 
-from concurrent.futures import Future
-
 import numpy as np
 import pytest
+from manual_executor import ManualExecutor
 from muscle_dashboard import runner
 
 from muscle_core import Chain, Muscle, figures
@@ -145,25 +144,6 @@ def test_a_failing_map_says_so_and_the_page_keeps_working(dashboard, monkeypatch
     monkeypatch.undo()
     dashboard.chain.lambda_m = 1.2  # the next request tries the map again
     assert "N = 30" in dashboard.map_view.figure.data.title
-
-
-class ManualExecutor:
-    """A thread pool stand-in whose jobs finish only when the test says so."""
-
-    def __init__(self):
-        self.jobs = []
-
-    def submit(self, fn, *args):
-        future = Future()
-        self.jobs.append((future, fn, args))
-        return future
-
-    def finish(self, fn):
-        for k, (future, f, args) in enumerate(self.jobs):
-            if f is fn and not future.done():
-                future.set_result(f(*args))
-                return k
-        raise AssertionError(f"no waiting {fn.__name__} job")
 
 
 def test_the_newest_map_wins_off_the_event_loop(document):
