@@ -4,7 +4,7 @@ In order, each in its own process, each printing its table and writing
 ``benchmarks/results/<name>.json``: spectrum.py, profile_default.py,
 default_run.py (bar (ii) in batches against the load), solvers.py, large.py, and
 the sweep (sweep_bench.py) and dashboard-update (app_update.py) benchmarks. The
-full run took 20 minutes on 2 shared cores, most of it the capped naive peer
+full run took 16 minutes on 2 cores (load 0.1-1.2), most of it the capped naive peer
 (N = 100 and 1000) and N = 10^5; ``--quick`` leaves out N = 1000 and N = 10^5, caps
 the peer at 60 s and runs two batches of bar (ii).
 
