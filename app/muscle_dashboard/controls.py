@@ -20,7 +20,7 @@ import param
 from muscle_core.chain import Chain
 from muscle_core.muscle import Muscle
 
-from .urlstate import DashboardLimits
+from .urlstate import URL_FIELDS, DashboardLimits
 
 __all__ = ["ModelControls", "PRESETS", "Presets"]
 
@@ -166,21 +166,8 @@ class ModelControls(pn.viewable.Viewer):
 
     @property
     def widgets(self) -> dict[str, Any]:
-        names = (
-            "lambda_m",
-            "chi_bm",
-            "segments",
-            "kappa_ratio",
-            "activation",
-            "curves",
-            "lame",
-            "nu",
-            "model",
-            "perturbation",
-            "t_end",
-            "seed",
-        )
-        return {n: getattr(self, n) for n in names}
+        """The model widgets by parameter name: one for every URL field."""
+        return {n: getattr(self, n) for n in URL_FIELDS}
 
     def __panel__(self) -> pn.viewable.Viewable:
         muscle = pn.Column(
