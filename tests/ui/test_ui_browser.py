@@ -8,30 +8,40 @@ import pytest
 
 pytestmark = pytest.mark.browser
 
+# Every Bokeh model of the page, and a column of a data source (Bokeh 3 keeps data in a
+# Map); the snippets below start with these.
+_MODELS = """
+  const models = [];
+  for (const doc of Bokeh.documents)
+    models.push(...(doc._all_models ? doc._all_models.values() : doc.all_models));
+  const col = (m, k) => {
+    const d = m.data;
+    return d ? (d instanceof Map ? d.get(k) : d[k]) : undefined;
+  };
+"""
+
 # Largest real part of each data source that has a 're' column (the spectrum's points).
-MAX_RE = """() => {
+MAX_RE = (
+    "() => {"
+    + _MODELS
+    + """
   const out = [];
-  for (const doc of Bokeh.documents) {
-    const models = doc._all_models ? [...doc._all_models.values()] : [...doc.all_models];
-    for (const m of models) {
-      const d = m.data;
-      if (!d) continue;
-      const re = d instanceof Map ? d.get('re') : d['re'];
-      if (re && re.length) out.push(Math.max(...Array.from(re)));
-    }
+  for (const m of models) {
+    const re = col(m, 're');
+    if (re && re.length) out.push(Math.max(...Array.from(re)));
   }
   return out.length ? Math.max(...out) : null;
 }"""
+)
 
-TITLES = """() => {
-  const out = [];
-  for (const doc of Bokeh.documents) {
-    const models = doc._all_models ? [...doc._all_models.values()] : [...doc.all_models];
-    for (const m of models)
-      if (m.type === 'Title' || m.constructor.name === 'Title') out.push(m.text);
-  }
-  return out;
+TITLES = (
+    "() => {"
+    + _MODELS
+    + """
+  return models.filter((m) => m.type === 'Title' || m.constructor.name === 'Title')
+               .map((m) => m.text);
 }"""
+)
 
 
 # Page coordinates of the data point (x, y) in the figure whose title starts with prefix.
@@ -51,20 +61,18 @@ PLOT_POINT = """([prefix, x, y]) => {
 }"""
 
 # The (lambda_m, chi_bm) columns of every one-row data source (the map's current marker).
-MARKERS = """() => {
+MARKERS = (
+    "() => {"
+    + _MODELS
+    + """
   const out = [];
-  for (const doc of Bokeh.documents) {
-    const models = doc._all_models ? [...doc._all_models.values()] : [...doc.all_models];
-    for (const m of models) {
-      const d = m.data;
-      if (!d) continue;
-      const get = (k) => (d instanceof Map ? d.get(k) : d[k]);
-      const x = get('lambda_m'), y = get('chi_bm');
-      if (x && y && x.length === 1) out.push([x[0], y[0]]);
-    }
+  for (const m of models) {
+    const x = col(m, 'lambda_m'), y = col(m, 'chi_bm');
+    if (x && y && x.length === 1) out.push([x[0], y[0]]);
   }
   return out;
 }"""
+)
 
 
 def open_page(page, url):
