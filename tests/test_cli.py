@@ -99,3 +99,17 @@ def test_reproduce_refuses_model_options_it_would_ignore(tmp_path):
     p = run("reproduce", "--out", str(tmp_path), "--chi-bm", "0.001")
     assert p.returncode == 2 and "--chi-bm" in p.stderr
     assert not any(tmp_path.iterdir())
+
+
+def test_a_reader_that_stops_early_gets_no_traceback():
+    """``muscle-core simulate --json | head -c 10``: the closed pipe is not an error of ours."""
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "muscle_core.cli", "simulate", "--json"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
+    assert proc.stdout.read(10).startswith(b"{")  # far less than the 100+ kB it writes
+    proc.stdout.close()
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=60) == 141
+    assert "Traceback" not in err and err == ""

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from collections.abc import Callable, Sequence
 from typing import Any, NoReturn
@@ -308,11 +309,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ValueError as exc:  # bad combinations found while computing
         print(f"muscle-core: error: {exc}", file=sys.stderr)
         return 2
-    if args.json:
-        json.dump(out, sys.stdout, allow_nan=False, default=_fin)
-        sys.stdout.write("\n")
-    else:
-        print(_summary(args.command, out))
+    try:
+        if args.json:
+            json.dump(out, sys.stdout, allow_nan=False, default=_fin)
+            sys.stdout.write("\n")
+        else:
+            print(_summary(args.command, out))
+        sys.stdout.flush()
+    except BrokenPipeError:  # the reader went away (``| head``): not our error
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141  # as a shell reports death by SIGPIPE
     if out.get("interrupted"):  # sweep: Ctrl-C, partial results kept
         return 130
     solver = out.get("solver")
