@@ -25,6 +25,7 @@ import param
 from numpy.typing import NDArray
 
 from .integrate import LBAND, UBAND, Integration, integrate
+from .kernels import chain_rhs
 from .muscle import HillForce, Muscle
 from .runcontrol import Status, Watch
 
@@ -132,9 +133,12 @@ class ChainODE:
 
     State y = (x_1, w_1, ..., x_{N-1}, w_{N-1}); t in seconds.
         dx_i/dt = eps0 w_i,   dw_i/dt = g (F_{i+1} - F_i) / F0,   g = F0 / (m_i l_s eps0).
+
+    ``compiled``: evaluate the right-hand side with :mod:`.kernels` where it applies (the
+    sfu curves, numba installed); False keeps the numpy reference path.
     """
 
-    def __init__(self, chain: Chain) -> None:
+    def __init__(self, chain: Chain, *, compiled: bool = True) -> None:
         mu = chain.muscle
         self.n = chain.segments
         self.size = 2 * (self.n - 1)
@@ -144,6 +148,8 @@ class ChainODE:
         self.gain = chain_gain(mu, self.n)
         self.hill = HillForce(mu)
         self._pad = np.zeros(2 * self.n + 2)
+        # the same formulas compiled, for the sfu curves (kernels; None: numpy below)
+        self._compiled = chain_rhs(mu, self.lambda_m, self.eps0, self.gain) if compiled else None
 
     # -- helpers ---------------------------------------------------------------------
     def stretch_rate(self, y: Array) -> tuple[Array, Array]:
@@ -157,13 +163,16 @@ class ChainODE:
 
     # -- right-hand side and Jacobian ----------------------------------------------------
     def rhs(self, t: float, y: Array, out: Array | None = None) -> Array:
+        if out is None:
+            out = np.empty(self.size)
+        if self._compiled is not None:
+            self._compiled(y, out)
+            return out
         p = self._pad
         p[2:-2] = y
         lam = p[2::2] - p[0:-2:2]
         lam += self.lambda_m
         f = self.hill(lam, p[3::2] - p[1:-2:2])
-        if out is None:
-            out = np.empty(self.size)
         np.multiply(y[1::2], self.eps0, out=out[0::2])
         f *= self.gain
         np.subtract(f[1:], f[:-1], out=out[1::2])

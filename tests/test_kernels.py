@@ -1,0 +1,80 @@
+"""The compiled right-hand side (muscle_core.kernels) against the numpy definition."""
+
+import os
+import subprocess
+import sys
+from functools import partial
+
+import numpy as np
+import pytest
+
+import muscle_core.chain as chain_mod
+from muscle_core import Chain, Muscle, kernels, simulate
+from muscle_core.chain import ChainODE
+
+pytestmark = pytest.mark.skipif(not kernels.enabled(), reason="numba not available")
+
+
+def states(ode, rng, count):
+    """Random states whose stretches and rates reach every piece of F_A, F_V and F_P."""
+    for _ in range(count):
+        y = np.empty(ode.size)
+        lam = rng.uniform(0.3, 1.9, ode.n)  # F_A's domain is [0.4, 1.75]; F_P bends at 1-1.65
+        x = np.cumsum(lam - ode.lambda_m)[:-1]
+        e = rng.uniform(-1.5, 1.0, ode.n)  # F_V's pieces: -1.2, -0.25, 0, 0.05, 0.75
+        y[0::2], y[1::2] = x, np.cumsum(e)[:-1]
+        yield y
+
+
+@pytest.mark.parametrize("segments", [3, 4, 17, 200])
+@pytest.mark.parametrize(
+    "settings",
+    [
+        {},
+        {"chi_bm": 0.0015},
+        {"chi_bm": 0.3, "kappa_ratio": 12.0, "nu": 0.3, "lame": "standard"},
+        {"activation": 0.4, "chi_bm": 0.01},
+    ],
+)
+def test_compiled_rhs_equals_the_numpy_definition(segments, settings):
+    chain = Chain(Muscle(**settings), segments=segments, lambda_m=1.1)
+    fast, ref = ChainODE(chain), ChainODE(chain, compiled=False)
+    assert fast._compiled is not None and ref._compiled is None
+    rng = np.random.default_rng(segments)
+    for y in states(ref, rng, 20):
+        want = ref.rhs(0.0, y)
+        scale = np.abs(want).max()
+        np.testing.assert_allclose(fast.rhs(0.0, y), want, rtol=1e-12, atol=1e-13 * scale)
+
+
+def test_a_nan_state_gives_nan_where_it_reaches():
+    """As the numpy path: a NaN position (CVODE's failure mode) reaches its neighbours."""
+    chain = Chain(Muscle(), segments=5)
+    fast, ref = ChainODE(chain), ChainODE(chain, compiled=False)
+    y = np.zeros(fast.size)
+    y[2] = np.nan  # the second node's position: its two segments, so nodes 1-3 feel it
+    got = fast.rhs(0.0, y)
+    np.testing.assert_array_equal(np.isnan(got), np.isnan(ref.rhs(0.0, y)))
+    np.testing.assert_array_equal(np.isnan(got[1::2]), [True, True, True, False])
+
+
+@pytest.mark.parametrize("curves", ["degroote2016", "thelen2003"])
+def test_other_families_keep_the_numpy_path(curves):
+    assert ChainODE(Chain(Muscle(curves=curves), segments=5))._compiled is None
+
+
+def test_a_run_is_the_same_either_way(monkeypatch):
+    """A splitting run: the same steps and frames (the rounding differs by ulps)."""
+    chain = Chain(Muscle(), segments=17, lambda_m=1.15)
+    fast = simulate(chain)
+    monkeypatch.setattr(chain_mod, "ChainODE", partial(ChainODE, compiled=False))
+    ref = simulate(chain)
+    assert (fast.n_steps, fast.n_rhs) == (ref.n_steps, ref.n_rhs)
+    np.testing.assert_allclose(fast.stretch, ref.stretch, rtol=1e-9)
+
+
+def test_switched_off_by_the_environment():
+    code = "from muscle_core import kernels; print(kernels.enabled())"
+    env = {**os.environ, "MUSCLE_CORE_JIT": "0"}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert out.stdout.strip() == "False", out.stderr
