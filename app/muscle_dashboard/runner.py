@@ -36,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from muscle_core import figures
+from muscle_core import figures, kernels
 from muscle_core.chain import Chain
 from muscle_core.figures import PlotData
 from muscle_core.measurement import GrowthFit, growth_fit
@@ -473,6 +473,7 @@ def worker_start(flags: Any) -> None:
     # the server answers a setting seen before from its own caches: a worker keeps the
     # muscle's facts (its dips and critical chi_BM take milliseconds), few runs
     RUNS.max_bytes = FIGURES.max_bytes = 4 * 2**20
+    kernels.warm()  # the solver's compiled code, before the first student's run
 
 
 def worker_compute(snap: Snapshot, slot: int, lean: bool = False) -> Outcome:

@@ -32,7 +32,7 @@ from .curves import PiecewisePolynomial, SFUActiveForceLength
 if TYPE_CHECKING:
     from .muscle import Muscle
 
-__all__ = ["chain_rhs", "enabled"]
+__all__ = ["chain_rhs", "enabled", "warm"]
 
 Array = NDArray[np.float64]
 RHS = Callable[[Array, Array], None]
@@ -105,6 +105,20 @@ def _rhs_py(y, out, p, fa, fv, fp):  # pragma: no cover - compiled by numba
 def enabled() -> bool:
     """Whether the compiled path is available (numba importable, MUSCLE_CORE_JIT not 0)."""
     return _compiled() is not None
+
+
+def warm() -> None:
+    """Compile (or load from numba's cache) now, for the argument types CVODE passes (a
+    read-only state), so that a server's first run does not wait for it."""
+    from .chain import Chain
+    from .muscle import Muscle
+
+    rhs = chain_rhs(Muscle(), 1.0, 1.0, 1.0)
+    if rhs is None:
+        return
+    y = np.zeros(2 * (Chain.param.segments.bounds[0] - 1))
+    y.flags.writeable = False
+    rhs(y, np.empty(y.size))
 
 
 @functools.cache
