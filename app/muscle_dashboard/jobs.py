@@ -12,12 +12,14 @@
   does not start a request that was superseded while it waited in the queue. A setting
   this server process has answered before (for any session) is read from its caches
   on the event loop (0.04 ms) instead of a round trip to a worker.
-* Where the runs go: :class:`ProcessWork`, worker processes (default: one,
-  MUSCLE_DASHBOARD_PROCESSES; 0 = the thread pool). The solver's right-hand side is
-  Python, so threads of one process share one core through the GIL: measured, two
-  solver threads and the event loop gave 30 updates/s at 31 ms of CPU each, on one core
-  (benchmarks/classroom.py, rate). A worker process computes on the other core while
-  the event loop serves pages and patches.
+* Where the runs go: :class:`ProcessWork`, worker processes (MUSCLE_DASHBOARD_PROCESSES;
+  default two where the server may use two or more cores, else one; 0 = the thread
+  pool). The solver's callbacks are Python, so threads of one process share one core
+  through the GIL: measured, two solver threads and the event loop gave 30 updates/s at
+  31 ms of CPU each, on one core (benchmarks/classroom.py, rate). Worker processes
+  compute beside the event loop, which serves pages and patches; with two, one slow
+  setting (a split at N = 200 can take 0.5 s) does not hold up the others' runs (a class
+  of 60 after arrival: update p95 0.11 s with two workers, 0.22 s with one).
 
 ``executor=None`` computes synchronously (tests, benchmarks).
 """
@@ -197,21 +199,33 @@ class ProcessWork:
 _RUNS: dict[str, Any] = {}
 
 
+def default_processes() -> int:
+    """Two worker processes where this process may run on two or more cores, else one."""
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        cores = os.cpu_count() or 1
+    return 2 if cores >= 2 else 1
+
+
 def default_runs(env: Mapping[str, str] = os.environ) -> ProcessWork | Executor:
-    """Where a server's runs go: worker processes (MUSCLE_DASHBOARD_PROCESSES, default 1),
-    or the thread pool for 0; one per server process, started on first use."""
+    """Where a server's runs go: worker processes (MUSCLE_DASHBOARD_PROCESSES, default
+    :func:`default_processes`), or the thread pool for 0; one per server process, started
+    on first use."""
     if "runs" in _RUNS:
         return _RUNS["runs"]
-    raw = env.get("MUSCLE_DASHBOARD_PROCESSES", "").strip() or "1"
+    fallback = default_processes()
+    raw = env.get("MUSCLE_DASHBOARD_PROCESSES", "").strip() or str(fallback)
     try:
         n = int(raw)
         if not 0 <= n <= 16:
             raise ValueError
     except ValueError:
         log.error(
-            "MUSCLE_DASHBOARD_PROCESSES must be a whole number in [0, 16]; got %r (using 1)", raw
-        )
-        n = 1
+            "MUSCLE_DASHBOARD_PROCESSES must be a whole number in [0, 16]; got %r (using %d)",
+            raw, fallback,
+        )  # fmt: skip
+        n = fallback
     runs: ProcessWork | Executor = ProcessWork(n) if n > 0 else EXECUTOR
     _RUNS["runs"] = runs
     return runs

@@ -81,11 +81,31 @@ def test_a_worker_process_computes_and_stops_when_cancelled():
         # adopted: this process's caches hold the run and the force-length columns
         key = out.snapshot.run_key
         assert runner.RUNS.get(key, lambda: None) is out.result
-        # a slow run (the negative-damping strip: 20,000 steps) stops once cancelled
-        slow, cancel = work.start(runner.Snapshot.of(0, muscle, Chain(muscle, lambda_m=1.699)))
+        # a slow run (the negative-damping strip at N = 200: its 20,000 steps take over a
+        # second) stops once cancelled
+        strip = Chain(muscle, lambda_m=1.699, segments=200)
+        slow, cancel = work.start(runner.Snapshot.of(0, muscle, strip))
         threading.Timer(0.3, cancel).start()
         stopped = slow.result(timeout=120)
         assert stopped.result.status == 2  # cancelled, not stopped by the budget
         assert stopped.result.wall_time < 1.0
     finally:
         work.pool.shutdown(wait=True)
+
+
+def test_two_workers_by_default_where_two_cores_are_there(monkeypatch, caplog):
+    for cores, want in ((1, 1), (2, 2), (8, 2)):
+        monkeypatch.setattr(jobs.os, "sched_getaffinity", lambda _pid, c=cores: set(range(c)))
+        assert jobs.default_processes() == want
+    made = []
+    monkeypatch.setattr(jobs, "ProcessWork", lambda n: made.append(n) or f"work({n})")
+    monkeypatch.setattr(jobs, "_RUNS", {})
+    assert jobs.default_runs({}) == "work(2)"  # 8 cores, nothing set
+    for raw, want in (("1", 1), ("abc", 2), ("-1", 2), ("99", 2)):
+        jobs._RUNS.clear()
+        caplog.clear()
+        assert jobs.default_runs({"MUSCLE_DASHBOARD_PROCESSES": raw}) == f"work({want})"
+        bad = raw in ("abc", "-1", "99")
+        assert bad == ("MUSCLE_DASHBOARD_PROCESSES must be" in caplog.text)
+    jobs._RUNS.clear()
+    assert jobs.default_runs({"MUSCLE_DASHBOARD_PROCESSES": "0"}) is jobs.EXECUTOR
