@@ -8,6 +8,7 @@ so a refusal reads the same everywhere: "chi_bm must be a number in [0, 1]; got 
 from __future__ import annotations
 
 import math
+import re
 from typing import Any
 
 import param
@@ -58,6 +59,10 @@ def allowed(p: param.Parameter) -> str:
     return type(p).__name__
 
 
+_NUMBER = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
+_NONFINITE = {f"{sign}{word}" for sign in ("", "+", "-") for word in ("nan", "inf", "infinity")}
+
+
 def coerce(
     owner: type[param.Parameterized], name: str, value: Any, *, label: str | None = None
 ) -> Any:
@@ -69,10 +74,18 @@ def coerce(
     p = owner.param[name]
     label = label or name
     if isinstance(p, param.Number) and not isinstance(value, bool):
+        refused = ValueError(f"{label} must be {allowed(p)}; got {value!r}")
+        text = value.strip() if isinstance(value, str) else None
+        # a number as written in a URL or a shell: ASCII digits only (float() also takes
+        # "1_0" and other scripts' digits), or nan/inf, refused below by range
+        if text is not None and not (_NUMBER.fullmatch(text) or text.lower() in _NONFINITE):
+            raise refused
         try:
             num = float(value)
         except (TypeError, ValueError):
-            raise ValueError(f"{label} must be {allowed(p)}; got {value!r}") from None
+            raise refused from None
+        if text is not None and not math.isfinite(num) and _NUMBER.fullmatch(text):
+            raise refused  # "1e309" overflows: say what was written, not "inf"
         if isinstance(p, param.Integer):
             if not math.isfinite(num) or num != int(num):
                 raise ValueError(f"{label} must be {allowed(p)}; got {value!r}")

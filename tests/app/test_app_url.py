@@ -22,6 +22,14 @@ from muscle_core import Chain, Muscle
         ({"t_end": "0"}, "t_end must be a number in (0, 100]; got 0"),
         # a whole number's range in full: 4.29497e+09 is not the largest seed
         ({"seed": "-1"}, "seed must be a whole number in [0, 4294967295]; got -1"),
+        # what float() also reads is not a number in a URL: digit separators, other
+        # scripts' digits; an overflow is echoed as written, not as "inf"
+        ({"lambda_m": "1_0"}, "lambda_m must be a number in [0.4, 1.8]; got '1_0'"),
+        (
+            {"segments": "\u0661\u0667"},
+            "segments must be a whole number in [3, 1000]; got '\u0661\u0667'",
+        ),
+        ({"lambda_m": "1e309"}, "lambda_m must be a number in [0.4, 1.8]; got '1e309'"),
     ],
 )
 def test_refusals_name_the_parameter_and_its_range(query, message):
