@@ -25,6 +25,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
+import multiprocessing
 import os
 import threading
 import time
@@ -104,12 +105,14 @@ class RunBudget:
                 if not lo <= value <= hi:
                     raise ValueError
             except ValueError:
-                # the server stays up: one line naming the variable, and the default
-                log.error(
-                    "%s must be a %s in [%g, %g]; got %r (using %s)",
-                    key, "number" if kind is float else "whole number", lo, hi, raw,
-                    getattr(cls, name),
-                )  # fmt: skip
+                # the server stays up: one line naming the variable, and the default (said
+                # by the server, not again by each worker process that reads it too)
+                if multiprocessing.parent_process() is None:
+                    log.error(
+                        "%s must be a %s in [%g, %g]; got %r (using %s)",
+                        key, "number" if kind is float else "whole number", lo, hi, raw,
+                        getattr(cls, name),
+                    )  # fmt: skip
                 continue
             values[name] = value
         return cls(**values)

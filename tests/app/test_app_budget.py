@@ -1,6 +1,8 @@
 """Every dashboard run has a budget; a run that needs more stops and says so (issue 9 item 2)."""
 
 import logging
+from concurrent.futures import ProcessPoolExecutor
+from multiprocessing import get_context
 
 import pytest
 from muscle_dashboard import runner
@@ -29,6 +31,23 @@ def test_a_bad_budget_is_named_and_the_default_kept(name, raw, caplog):
         assert RunBudget.from_environment({name: raw}) == RunBudget()
     (record,) = caplog.records
     assert name in record.getMessage() and repr(raw) in record.getMessage()
+
+
+def _logged_in_a_child(env):
+    records = []
+    handler = logging.Handler()
+    handler.emit = records.append
+    logging.getLogger("muscle_dashboard").addHandler(handler)
+    RunBudget.from_environment(env)
+    return len(records)
+
+
+def test_a_worker_process_does_not_say_it_again():
+    """The server names a bad budget once; its worker processes read it quietly."""
+    env = {"MUSCLE_DASHBOARD_RUN_SECONDS": "soon"}
+    with ProcessPoolExecutor(1, mp_context=get_context("spawn")) as pool:
+        assert pool.submit(_logged_in_a_child, env).result(timeout=120) == 0
+    assert _logged_in_a_child(env) == 1
 
 
 def test_a_run_beyond_the_budget_is_stopped_and_the_student_told(dashboard, monkeypatch):
