@@ -476,7 +476,10 @@ def worker_start(flags: Any) -> None:
     # the server answers a setting seen before from its own caches: a worker keeps the
     # muscle's facts (its dips and critical chi_BM take milliseconds), few runs
     RUNS.max_bytes = FIGURES.max_bytes = 4 * 2**20
-    kernels.warm()  # the solver's compiled code, before the first student's run
+    # a first compute of the defaults: imports, the solver's compiled code and the default
+    # muscle's facts, so that a student's first run here does not pay them (0.22 s)
+    kernels.warm()
+    compute(Snapshot.of(0, Muscle(), Chain()))
 
 
 def worker_compute(snap: Snapshot, slot: int, lean: bool = False) -> Outcome:
