@@ -117,7 +117,18 @@ class Background:
                 future.set_exception(exc)
             self._finish(ticket, future, done, failed)
             return ticket
-        future = self.executor.submit(fn, *args)
+        return self.follow(self.executor.submit(fn, *args), done=done, failed=failed, ticket=ticket)
+
+    def follow(
+        self,
+        future: Future,
+        *,
+        done: Callable[[Any], None],
+        failed: Callable[[BaseException], None],
+        ticket: int | None = None,
+    ) -> int:
+        """As :meth:`submit`, for a job already started elsewhere (a worker process)."""
+        ticket = self.newest.ticket() if ticket is None else ticket
         future.add_done_callback(
             lambda f: self.dispatch(lambda: self._finish(ticket, f, done, failed))
         )
@@ -181,18 +192,29 @@ class ProcessWork:
         return pool
 
     def start(self, snap: Snapshot) -> tuple[Future, Callable[[], None]]:
-        slot = next(self._slots) % self.SLOTS
-        self.flags[slot] = 0
         # columns this process holds are not sent back (runner.adopt puts them in)
         lean = snap.force_length_key in runner.MUSCLE_FACTS
+        return self._submit(runner.worker_compute, snap, lean)
+
+    def call(self, fn: Callable[..., Any], *args: Any) -> tuple[Future, Callable[[], None]]:
+        """``fn(*args, cancel)`` in a worker process, and a function that cancels it:
+        ``cancel()`` is True once it has been called. ``fn`` must be importable there
+        without Panel (e.g. :func:`.protocol_runs.compute_protocol`)."""
+        return self._submit(runner.worker_call, fn, *args)
+
+    def _submit(self, fn: Callable[..., Any], *args: Any) -> tuple[Future, Callable[[], None]]:
+        """``fn(first, slot, *rest)``: the job's cancel flag is the byte of ``slot``."""
+        slot = next(self._slots) % self.SLOTS
+        self.flags[slot] = 0
+        first, *rest = args
         try:
-            future = self.pool.submit(runner.worker_compute, snap, slot, lean)
+            future = self.pool.submit(fn, first, slot, *rest)
         except BrokenProcessPool:
             # a worker died (killed, out of memory): the class keeps a server that computes
             log.error("a dashboard worker process died; starting the workers again")
             self.pool.shutdown(wait=False, cancel_futures=True)
             self.pool = self._spawn()
-            future = self.pool.submit(runner.worker_compute, snap, slot, lean)
+            future = self.pool.submit(fn, first, slot, *rest)
         return future, lambda: self.flags.__setitem__(slot, 1)
 
 

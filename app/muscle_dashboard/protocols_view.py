@@ -12,42 +12,48 @@ Built the page's cheap way: the settings are a ``param.Parameterized``
 (:class:`ProtocolSettings`) edited by the controls of :mod:`.controls`, the figures are
 PlotData of :mod:`muscle_core.protocol_figures` drawn by the generic Bokeh renderer
 (:class:`~.views.FigureView`), and the whole tab is one Bokeh layout in one Panel pane,
-made when the tab is first opened. A run goes to the shared thread pool through
-:class:`~.jobs.Background` (newest request wins); a superseded run is asked to stop (its
-cancel flag), and every run has the server's budget (:data:`.runner.BUDGET`): one over
-it stops and says so, with the CLI command that runs it in full.
+made when the tab is first opened. What it asks for and gets back is
+:mod:`.protocol_runs`'s. Served, a run goes to the dashboard's worker processes (as the
+live runs do), else to the shared thread pool, through :class:`~.jobs.Background` (newest
+request wins); a superseded run is asked to stop (its cancel flag), and every run has the
+server's budget (:data:`.runner.BUDGET`): one over it stops and says so, with the CLI
+command that runs it in full.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import html
 import math
-import shlex
 import threading
-import time
-from dataclasses import dataclass
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import param
 from bokeh.models import Column, Div, Row
 
-from muscle_core import protocol_figures as pf
-from muscle_core.experiment import VELOCITY_JUMPS, Experiment, ExperimentResult, run
 from muscle_core.figures import PlotData
 from muscle_core.figures.protocols import RUN_LAYERS, TRAJECTORY_LAYERS, runs_spec
-from muscle_core.heterogeneity import MAX_COV, draw
-from muscle_core.measures import force_enhancement, summary
+from muscle_core.heterogeneity import MAX_COV
 from muscle_core.muscle import Muscle
-from muscle_core.protocols import BUILTINS, builtin
-from muscle_core.runcontrol import Status
-from muscle_core.titin import MAX_TITIN_STIFFNESS, critical_titin_stiffness
+from muscle_core.protocols import builtin
 from muscle_core.validation import coerce
 
-from . import runner, text
+from . import text
 from .controls import ChoiceControl, NumberControl, SliderControl
-from .jobs import Background
+from .jobs import Background, ProcessWork
+from .protocol_runs import (
+    MAX_SEGMENTS,
+    OUTCOMES,
+    RUN_LABELS,
+    SETTINGS,
+    ProtocolOutcome,
+    ProtocolRequest,
+    ProtocolSettings,
+    compute_protocol,
+    keep,
+    titin_map,
+)
 from .runner import MUSCLE_FIELDS, STOPPED
 from .views import FigureView, Messages, explain
 
@@ -63,11 +69,6 @@ __all__ = [
     "compute_protocol",
 ]
 
-#: the traces' legend: the run, and the isometric run at its final length (stretch-holds)
-RUN_LABELS = ("this run", "isometric at the final λ_M")
-#: most segments a dashboard protocol run takes (0.3-0.45 s at N = 100, docs/protocols.md)
-MAX_SEGMENTS = 100
-
 HEADERS = {
     "force": "Force trace",
     "cov": "Length inhomogeneity",
@@ -75,202 +76,6 @@ HEADERS = {
     "titin": "Titin stabiliser",
     "measures": "Measures",
 }
-
-
-class ProtocolSettings(param.Parameterized):
-    """What the Protocols tab runs (the muscle is the dashboard's)."""
-
-    protocol = param.Selector(
-        default="stretch-hold", objects=list(BUILTINS), doc="Built-in protocol (docs/protocols.md)."
-    )
-    segments = param.Integer(
-        50, bounds=(3, MAX_SEGMENTS), doc="Number of segments N (the dashboard runs N <= 100)."
-    )
-    strength_cov = param.Number(
-        0.05, bounds=(0.0, MAX_COV), doc="CoV of segment strengths F0_i/F0 (seeded normal draw)."
-    )
-    length_cov = param.Number(
-        0.0, bounds=(0.0, MAX_COV), doc="CoV of segment optimal lengths (seeded normal draw)."
-    )
-    heterogeneity_seed = param.Integer(
-        0, bounds=(0, 2**32 - 1), doc="Seed of the heterogeneity draw."
-    )
-    titin = param.Number(
-        0.0,
-        bounds=(0.0, MAX_TITIN_STIFFNESS),
-        doc="Titin stiffness k_T, F0 per unit stretch (eq. T1; 0: no stabiliser).",
-    )
-    # the CLI's (and the live tab's) range: simulate --protocol takes the chain's
-    perturbation = param.Number(
-        0.01,
-        bounds=(0.0, 0.1),
-        inclusive_bounds=(False, True),
-        doc="Initial random displacements u_i(0) = eta_i l_s, eta_i ~ U[-a, a].",
-    )
-    velocity_jump = param.Selector(
-        default="inertial",
-        objects=list(VELOCITY_JUMPS),
-        doc="Where the end's velocity jumps: the nodes keep theirs (inertial) or move "
-        "affinely (the massless chains of Campbell 2011 and Heidlauf 2017).",
-    )
-
-
-SETTINGS = tuple(ProtocolSettings.param.objects("existing").keys() - {"name"})
-
-
-@dataclass(frozen=True)
-class ProtocolRequest:
-    """The settings of one protocol request, immutable (the widgets keep moving)."""
-
-    settings: tuple[tuple[str, Any], ...]
-    muscle: tuple[tuple[str, Any], ...]
-
-    @classmethod
-    def of(cls, settings: ProtocolSettings, muscle: Muscle) -> ProtocolRequest:
-        return cls(
-            tuple((k, getattr(settings, k)) for k in sorted(SETTINGS)),
-            tuple((k, getattr(muscle, k)) for k in MUSCLE_FIELDS),
-        )
-
-    def __getitem__(self, name: str) -> Any:
-        return dict(self.settings)[name]
-
-    def experiment(self) -> Experiment:
-        """The muscle_core Experiment of these settings."""
-        n = self["segments"]
-        s_cov, l_cov = self["strength_cov"], self["length_cov"]
-        het = (
-            draw(n, strength_cov=s_cov, length_cov=l_cov, seed=self["heterogeneity_seed"])
-            if s_cov or l_cov
-            else None
-        )
-        return Experiment(
-            builtin(self["protocol"]),
-            Muscle(**dict(self.muscle)),
-            n,
-            het,
-            titin_stiffness=self["titin"],
-            perturbation=self["perturbation"],
-            velocity_jump=self["velocity_jump"],
-        )
-
-    def cli(self) -> str:
-        """The command that runs these settings without the server's budget."""
-        words = ["muscle-core", "simulate", "--protocol", self["protocol"]]
-        words += ["--segments", str(self["segments"])]
-        for name, opt in (
-            ("strength_cov", "--strength-cov"),
-            ("length_cov", "--length-cov"),
-            ("heterogeneity_seed", "--heterogeneity-seed"),
-            ("titin", "--titin"),
-        ):
-            if self[name]:
-                words += [opt, f"{self[name]:g}"]
-        if self["perturbation"] != ProtocolSettings.param.perturbation.default:
-            words += ["--perturbation", f"{self['perturbation']:g}"]
-        if self["velocity_jump"] != "inertial":
-            words += ["--velocity-jump", self["velocity_jump"]]
-        for name, value in self.muscle:
-            if value != Muscle.param[name].default:
-                words += [
-                    "--" + name.replace("_", "-"),
-                    f"{value:g}" if isinstance(value, float) else str(value),
-                ]
-        return shlex.join([*words, "--json"])
-
-
-@dataclass
-class ProtocolOutcome:
-    """What one request produced: the runs, their measures and the figures' PlotData."""
-
-    request: ProtocolRequest
-    result: ExperimentResult | None = None
-    reference: ExperimentResult | None = None
-    summary: dict[str, Any] | None = None
-    force: PlotData | None = None
-    cov: PlotData | None = None
-    trajectories: PlotData | None = None
-    titin_map: PlotData | None = None
-    critical_titin: float = math.nan
-    seconds: float = 0.0
-    error: str | None = None
-
-    @property
-    def stopped(self) -> bool:
-        """A run used up the server's budget (the frames it reached are shown)."""
-        runs = (self.result, self.reference)
-        return any(r is not None and r.status == Status.BUDGET for r in runs)
-
-    @property
-    def cancelled(self) -> bool:
-        runs = (self.result, self.reference)
-        return any(r is not None and r.status == Status.CANCELLED for r in runs)
-
-
-# Shared by every session of the process, as runner's caches: a protocol outcome at
-# N = 100 holds about 1.5 MB of frames (two runs); the titin maps 140 kB each.
-OUTCOMES = runner._LRU(8, max_mb=12)
-TITIN_MAPS = runner._LRU(8, max_mb=2)
-
-
-def _titin_map(muscle: Muscle, segments: int, marked: float) -> PlotData:
-    key = ("titin_map", tuple((k, getattr(muscle, k)) for k in MUSCLE_FIELDS), segments, marked)
-    return TITIN_MAPS.get(key, lambda: pf.titin_map_data(muscle, segments=segments, marked=marked))
-
-
-def _traces(kind: str, runs: dict[str, ExperimentResult]) -> PlotData:
-    data = pf.force_trace_data(runs) if kind == "force_trace" else pf.cov_trace_data(runs)
-    # one legend for every protocol (a live figure's legend is drawn once)
-    return dataclasses.replace(data, spec=runs_spec(kind, RUN_LABELS), extra={"labels": RUN_LABELS})
-
-
-def compute_protocol(
-    req: ProtocolRequest, cancel: threading.Event | None = None
-) -> ProtocolOutcome:
-    """Answer one request (worker thread); errors become ``ProtocolOutcome.error``.
-
-    The run and its isometric reference share the server's budget (wall time, steps);
-    ``cancel``, once set, stops them (a superseded request). Cancelled or stopped
-    outcomes are not cached.
-    """
-
-    def make() -> ProtocolOutcome:
-        t0 = time.perf_counter()
-        out = ProtocolOutcome(req)
-        try:
-            exp = req.experiment()
-            res = run(
-                exp, wall_time=runner.BUDGET.seconds, max_steps=runner.BUDGET.steps, cancel=cancel
-            )
-            out.result = res
-            fe = None
-            if res.success and exp.protocol.stretched_then_held() is not None:
-                left_s = max(runner.BUDGET.seconds - res.wall_time, 0.05)
-                left_steps = max(runner.BUDGET.steps - res.n_steps, 100)
-                fe = force_enhancement(
-                    exp, res, wall_time=left_s, max_steps=left_steps, cancel=cancel
-                )
-                out.reference = fe["reference"]
-                if not fe["reference_success"]:
-                    fe = None  # a truncated reference has no force at t_end
-            if out.cancelled:
-                return out
-            out.summary = summary(res, fe)
-            runs = {RUN_LABELS[0]: res}
-            if out.reference is not None:
-                runs[RUN_LABELS[1]] = out.reference
-            out.force = _traces("force_trace", runs)
-            out.cov = _traces("cov_trace", runs)
-            out.trajectories = pf.protocol_trajectory_data(res)
-            final = exp.protocol.lambda_final
-            out.titin_map = _titin_map(exp.muscle, exp.segments, final)
-            out.critical_titin = critical_titin_stiffness(exp.muscle, final)
-        except Exception as exc:  # a bad combination must not take the session down
-            out.error = f"{type(exc).__name__}: {exc}"
-        out.seconds = time.perf_counter() - t0
-        return out
-
-    return OUTCOMES.get(req, make, keep=lambda o: not (o.error or o.stopped or o.cancelled))
 
 
 # ---- placeholders: the figures as drawn before the first run arrives --------------------
@@ -446,7 +251,10 @@ class ProtocolsView:
             _Choice(st, "velocity_jump", "Velocity jumps", refuse, buttons=True),
         ]  # fmt: skip
         self.jobs = Background(dash.map_jobs.executor, dash._dispatch)
-        self._cancel: threading.Event | None = None
+        #: served, the live runs' worker processes take this tab's runs too
+        runs = dash.scheduler.executor
+        self.processes = runs if isinstance(runs, ProcessWork) else None
+        self._cancel: Callable[[], None] | None = None
         self.current: ProtocolOutcome | None = None
         self.force = FigureView(
             _empty_traces("force_trace", "force", "Whole-muscle force"), text.PROTOCOL_FORCE,
@@ -462,9 +270,7 @@ class ProtocolsView:
         muscle = dash.muscle
         final = builtin(st.protocol).lambda_final
         self.titin_map = FigureView(
-            _titin_map(
-                Muscle(**{k: getattr(muscle, k) for k in MUSCLE_FIELDS}), st.segments, final
-            ),
+            titin_map(Muscle(**{k: getattr(muscle, k) for k in MUSCLE_FIELDS}), st.segments, final),
             text.PROTOCOL_TITIN,
             HEADERS["titin"],
         )
@@ -516,19 +322,30 @@ class ProtocolsView:
     def request(self) -> int:
         """Ask for the current settings' run; a run in flight for older settings stops."""
         if self._cancel is not None:
-            self._cancel.set()  # its answer would be stale: free the worker
+            self._cancel()  # its answer would be stale: free the worker
+            self._cancel = None
         req = ProtocolRequest.of(self.settings, self.dash.muscle)
         cached = OUTCOMES.get(req, lambda: None, keep=lambda _none: False)
         if cached is not None:  # computed by some session: no need for the pool
             ticket = self.jobs.newest.ticket()
-            self._cancel = None
             if self.jobs.newest.accept(ticket):
                 self._show(cached)
             return ticket
-        cancel = threading.Event()
-        self._cancel = cancel
+        if self.processes is not None:
+            future, self._cancel = self.processes.call(compute_protocol, req)
+            self.busy.visible = True
+            return self.jobs.follow(future, done=self._adopt, failed=self._failed)
+        event = threading.Event()
+        self._cancel = event.set
         self.busy.visible = self.jobs.executor is not None
-        return self.jobs.submit(compute_protocol, req, cancel, done=self._show, failed=self._failed)
+        return self.jobs.submit(compute_protocol, req, event, done=self._show, failed=self._failed)
+
+    def _adopt(self, out: ProtocolOutcome) -> None:
+        """A worker process's outcome: into this process's cache (other sessions ask for
+        the same settings), then shown."""
+        if keep(out):
+            OUTCOMES.get(out.request, lambda: out, keep=keep)
+        self._show(out)
 
     def _failed(self, exc: BaseException) -> None:
         self.busy.visible = False

@@ -498,6 +498,13 @@ def worker_compute(snap: Snapshot, slot: int, lean: bool = False) -> Outcome:
     return out
 
 
+def worker_call(fn: Callable[..., Any], slot: int, *args: Any) -> Any:
+    """``fn(*args, cancel)`` in a worker process; ``cancel()`` is True once the flag of
+    ``slot`` is set (a superseded request; :meth:`.jobs.ProcessWork.call`)."""
+    flags = _FLAGS
+    return fn(*args, lambda: bool(flags[slot]))
+
+
 def is_cached(snap: Snapshot, *, stability_map: bool = False) -> bool:
     """Whether :func:`compute` (and, with ``stability_map``, :func:`compute_map`) would
     only read the caches for ``snap``: then it is cheap enough for the event loop."""

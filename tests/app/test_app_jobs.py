@@ -109,3 +109,25 @@ def test_two_workers_by_default_where_two_cores_are_there(monkeypatch, caplog):
         assert bad == ("MUSCLE_DASHBOARD_PROCESSES must be" in caplog.text)
     jobs._RUNS.clear()
     assert jobs.default_runs({"MUSCLE_DASHBOARD_PROCESSES": "0"}) is jobs.EXECUTOR
+
+
+def test_a_worker_process_runs_a_protocol_request_and_stops_it_when_cancelled():
+    """The Protocols tab's runs go to the live runs' worker processes (no Panel there)."""
+    from muscle_dashboard import protocol_runs as pr
+
+    work = jobs.ProcessWork(1)
+    try:
+        muscle = Muscle()
+        settings = pr.ProtocolSettings(segments=10)
+        done, _ = work.call(pr.compute_protocol, pr.ProtocolRequest.of(settings, muscle))
+        out = done.result(timeout=120)
+        assert out.error is None and out.result.success and out.summary is not None
+        # superseded as soon as asked: the run stops at its first step (0.36 s in full)
+        settings.param.update(segments=100, protocol="heidlauf2017")
+        slow, cancel = work.call(pr.compute_protocol, pr.ProtocolRequest.of(settings, muscle))
+        cancel()
+        stopped = slow.result(timeout=120)
+        assert stopped.cancelled and stopped.summary is None
+        assert stopped.result.n_steps <= 1
+    finally:
+        work.pool.shutdown(wait=True)

@@ -241,3 +241,15 @@ def test_a_typed_value_out_of_range_gets_the_url_message(page, server):
         expect(page.locator(f".ctl-{control} input.bk-input").first).to_have_value(shown)
     assert verdict(page) == "splits"  # the settings in use did not change
     assert page.console_errors == []
+
+
+def test_the_protocols_tab_runs_and_shows_its_measures(page, server):
+    """Served, its runs go to the worker processes and come back to this page."""
+    open_page(page, server)
+    page.get_by_text("Protocols").first.click()  # built when first opened
+    page.wait_for_selector('.protocol-measures[data-state="done"]')
+    assert "enhancement" in page.locator(".protocol-measures").first.inner_text().lower()
+    page.locator(".ctl-segments input.bk-input").last.fill("12")
+    page.locator(".ctl-segments input.bk-input").last.press("Enter")
+    expect(page.locator(".protocol-measures").first).to_contain_text("N = 12", timeout=60_000)
+    assert page.console_errors == []
