@@ -160,8 +160,8 @@ def _view(name: str, dash_view: Any, **params: Any) -> Column:
     )
     if plot.frame_width is not None:  # the spectrum's square frame: square-ish by the stage
         plot.update(frame_width=None, frame_height=None)
-    # one line per title line, whatever its length: a heading that rewraps with a new
-    # title would resize the plot under it, and a resized plot is drawn twice
+    # one line, whatever the width: a heading that wraps would resize the plot under it,
+    # and a resized plot is drawn twice
     heading = figure.heading
     heading.styles = {**heading.styles, **NO_WRAP}
     extra = [dash_view.player.models()] if hasattr(dash_view, "player") else []

@@ -13,7 +13,6 @@ server CPU per page open and needed private handles to update in place
 
 from __future__ import annotations
 
-import html
 from typing import Any
 
 from bokeh.models import Column, Div, GlyphRenderer
@@ -35,25 +34,21 @@ def heading(text: str) -> Div:
     )
 
 
-def _titled(header: str, title: str) -> str:
-    """The view's heading with the figure's title under it."""
-    lines = "<br>".join(html.escape(line) for line in title.split("\n"))
-    return (
-        f'{header}<div class="figure-title" style="font-size:0.72em;font-weight:400">{lines}</div>'
-    )
-
-
 class LiveFigure:
     """One live figure of one session. ``data`` is what is on screen.
 
-    With a ``header``, the figure's title is shown in the view's heading (a Div that the
-    view has anyway), not in the plot.
+    A ``header`` is the view's heading (a Div, constant); the figure's title, which
+    changes with the settings, is the plot's own (drawn on its canvas). A Div whose text
+    changes makes BokehJS lay out the whole page again (``MarkupView`` re-renders and
+    ``LayoutDOMView.invalidate_layout`` recomputes from the root): with the titles in the
+    headings, lambda_M typed took 194 against 123 ms and chi_BM 221 against 170 ms end to
+    end (benchmarks/browser.py, medians of 5 and 3 in one run).
     """
 
     def __init__(self, data: PlotData, header: str | None = None) -> None:
         self.header = header
-        self.drawn = BokehFigure(data, titled=header is None)
-        self.heading = heading(_titled(header, data.title)) if header is not None else None
+        self.drawn = BokehFigure(data)
+        self.heading = heading(header) if header is not None else None
 
     @property
     def data(self) -> PlotData:
@@ -71,10 +66,7 @@ class LiveFigure:
 
     def show(self, data: PlotData) -> None:
         """Put ``data`` (same kind and layers) on screen; unchanged columns are not sent."""
-        title = self.drawn.data.title
         self.drawn.update(data)
-        if self.heading is not None and self.header is not None and data.title != title:
-            self.heading.text = _titled(self.header, data.title)
 
     # ---- for tests and benchmarks ---------------------------------------------------
     def bokeh_figures(self) -> list[Any]:

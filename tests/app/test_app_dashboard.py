@@ -99,7 +99,7 @@ def test_chi_bm_and_family_change_the_force_length_curve(dashboard):
     curves = _layer(dashboard.force_length, "curves")
     np.testing.assert_allclose(curves["stretch"], sc.stretch, rtol=1e-12)
     np.testing.assert_allclose(curves["total"], sc.total, rtol=1e-12)
-    assert "degroote2016" in dashboard.force_length.figure.heading.text
+    assert "degroote2016" in dashboard.force_length.figure.figure.title.text
     # chi_BM = 0.002 is above this family's critical value: no dip on l >= 1 is shaded
     assert muscle.critical_chi().chi < 0.002
     assert dashboard.verdict == "stable"

@@ -154,12 +154,15 @@ def test_a_player_frame_sends_only_what_moves(document):
     assert sent == {"segments": {"left", "right", "stretch"}, "masses": {"x"}}
 
 
-def test_the_view_heading_carries_the_title():
+def test_the_plot_carries_the_title_and_the_heading_stays():
+    # a Div whose text changes makes BokehJS lay the whole page out again: the heading is
+    # constant, the title (which follows the settings) is drawn on the plot's canvas
     fig = LiveFigure(figures.force_length_data(Muscle(), 1.15), "(a) Force-length")
-    assert fig.figure.title is None  # not drawn twice
-    assert "critical χ_BM" in fig.heading.text and "(a) Force-length" in fig.heading.text
+    assert fig.heading.text == "(a) Force-length"
+    assert "critical χ_BM" in fig.figure.title.text
     fig.show(figures.force_length_data(Muscle(chi_bm=0.002), 1.15))
-    assert "χ_BM = 0.002" in fig.heading.text
+    assert "χ_BM = 0.002" in fig.figure.title.text
+    assert fig.heading.text == "(a) Force-length"
 
 
 def test_data_of_another_kind_is_refused(document):
