@@ -17,6 +17,11 @@ While an answer is in work, a dragged slider's moves are coalesced: the newest p
 waits and is applied when that answer is shown (:meth:`ModelControls.flush`), so the
 plots follow the hand at the server's pace instead of every move cancelling the run
 before it (a drag sends some 60 moves a second).
+Served, the other widget of a moved control (the box of a slider, the slider of a box)
+and the controls a preset or a map click moves show the new value with its answer
+(``later``, :meth:`ModelControls.refresh_stale`): the echo goes to the browser in the
+answer's message, one PATCH-DOC per move instead of two, and the controls show the
+settings of the views on screen, as the URL does.
 """
 
 from __future__ import annotations
@@ -71,6 +76,10 @@ class _Control(ABC):
         self.stylesheets: list[Any] = []  # shared by the controls of a page (ModelControls)
         self._root: Any = None
         self._syncing = False
+        #: does the owner show a model change later, with its answer? (ModelControls)
+        self.later: Callable[[], bool] = lambda: False
+        #: the model changed and the widgets have not been shown it yet (``later``)
+        self.stale = False
         owner.param.watch(self._from_model, name)
 
     @property
@@ -91,10 +100,14 @@ class _Control(ABC):
     def _build(self) -> list[Any]: ...
 
     def _from_model(self, _event: Any) -> None:
+        if self._root is not None and self.later():
+            self.stale = True  # shown with the answer (ModelControls.refresh_stale)
+            return
         self.refresh()
 
     def refresh(self) -> None:
         """Show the model's value (if the widgets are built)."""
+        self.stale = False
         if self._root is not None:
             self._syncing = True
             try:
@@ -286,6 +299,7 @@ class ModelControls:
         chain: Chain,
         refuse: Refuse,
         busy: Callable[[], bool] | None = None,
+        later: Callable[[], bool] | None = None,
     ) -> None:
         self.muscle, self.chain = muscle, chain
         self.toggle_more: Callable[..., None] | None = None
@@ -369,6 +383,8 @@ class ModelControls:
             control.stylesheets = main if name in self.MAIN else more
             if busy is not None and isinstance(control, SliderControl):
                 control.busy = busy
+            if later is not None:
+                control.later = later
         self._perturb: Button | None = None  # fmt: skip
 
     def next_seed(self, *_: Any) -> None:
@@ -381,6 +397,13 @@ class ModelControls:
         for control in self.widgets.values():
             if isinstance(control, SliderControl):
                 control.flush()
+
+    def refresh_stale(self) -> None:
+        """Show the controls the model's newest values they have not shown yet (``later``:
+        an answer is being shown, and the echo goes in the same message)."""
+        for control in self.widgets.values():
+            if control.stale:
+                control.refresh()
 
     @property
     def widgets(self) -> dict[str, _Control]:

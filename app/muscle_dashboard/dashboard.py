@@ -126,8 +126,15 @@ class Dashboard:
                 self._reset()
                 first = compute(Snapshot.of(0, self.muscle, self.chain))
         self.current: Outcome = first
+        #: served: a control shows a change of its setting with the change's answer, in
+        #: the answer's message (one PATCH-DOC per move, not the echo and then the views)
+        self.echo_with_answer = served
         self.controls = ModelControls(
-            self.muscle, self.chain, refuse=self.show_messages, busy=lambda: self.scheduler.busy
+            self.muscle,
+            self.chain,
+            refuse=self.show_messages,
+            busy=lambda: self.scheduler.busy,
+            later=lambda: self.echo_with_answer,
         )
         self.presets = Presets(self.apply_preset)
         assert first.force_length and first.spectrum and first.result
@@ -420,6 +427,7 @@ class Dashboard:
 
     def _show(self, out: Outcome) -> None:
         try:
+            self.controls.refresh_stale()  # the controls' echo of the settings, in this message
             if out.error or out.result is None:
                 self.show_messages([f"could not compute these settings: {out.error}"])
                 return
