@@ -4,7 +4,9 @@ The plot is drawn once by :func:`muscle_core.figures.bokeh.draw` from the first
 :class:`~muscle_core.figures.PlotData`; :meth:`LiveFigure.show` hands a later PlotData of
 the same kind to :meth:`~muscle_core.figures.bokeh.BokehFigure.update`, which sends only
 the columns that changed (``ColumnDataSource.data.update``) and the title, ranges, ticks
-and colour range if they changed. Those are Bokeh's public model APIs.
+and colour range if they changed. Those are Bokeh's public model APIs. A column equal
+to the one on screen counts as unchanged (:func:`reuse_shown`): a request's PlotData is
+made afresh, and most of its small columns are the same as the last request's.
 
 Why plain Bokeh and not HoloViews: a HoloViews pane of the same five figures cost 4x the
 server CPU per page open and needed private handles to update in place
@@ -13,8 +15,11 @@ server CPU per page open and needed private handles to update in place
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
+import numpy as np
+from bokeh.core.property.validation import validate
 from bokeh.models import Column, Div, GlyphRenderer
 
 from muscle_core.figures import PlotData
@@ -32,6 +37,45 @@ def heading(text: str) -> Div:
         sizing_mode="stretch_width",
         styles={"font-size": "1.3em", "font-weight": "600"},
     )
+
+
+#: columns longer than this are taken as changed without comparing them (a new run's
+#: trajectories: comparing would only add to sending them)
+COMPARE_UP_TO = 4096
+
+
+def _same(new: Any, shown: Any) -> bool:
+    """Whether column ``new`` holds what column ``shown`` holds (then it is not sent)."""
+    if new is shown:
+        return True
+    if isinstance(new, np.ndarray) and isinstance(shown, np.ndarray):
+        if new.shape != shown.shape or new.dtype != shown.dtype or new.size > COMPARE_UP_TO:
+            return False
+        # bit for bit (a NaN equals itself; 0.0 and -0.0 differ, and are sent): a
+        # byte comparison is some 50 times faster than np.array_equal at this size
+        return new.dtype.kind in "fiub" and new.tobytes() == shown.tobytes()
+    if isinstance(new, list) and isinstance(shown, list) and len(new) == len(shown):
+        return all(
+            type(a) is str and type(b) is str and a == b for a, b in zip(new, shown, strict=True)
+        )
+    return False
+
+
+def reuse_shown(data: PlotData, shown: PlotData) -> PlotData:
+    """``data`` with every column equal to the one on screen replaced by that one.
+
+    The figure sends only the columns that are not the ones it shows (by identity:
+    ``BokehFigure.update``); a figure's new PlotData is made afresh for each request
+    (the force-length notes, the spectrum's mode numbers, a marker's fixed end), and
+    this keeps what did not change off the wire."""
+    layers = {}
+    for name, cols in data.layers.items():
+        old = shown.layers.get(name)
+        if old is None or cols is old:
+            layers[name] = cols
+            continue
+        layers[name] = {k: old[k] if k in old and _same(v, old[k]) else v for k, v in cols.items()}
+    return dataclasses.replace(data, layers=layers)
 
 
 class LiveFigure:
@@ -66,7 +110,13 @@ class LiveFigure:
 
     def show(self, data: PlotData) -> None:
         """Put ``data`` (same kind and layers) on screen; unchanged columns are not sent."""
-        self.drawn.update(data)
+        shown = self.drawn.data
+        # muscle_core's columns, ranges and ticks are of the types the models declare:
+        # Bokeh's check of each value set (a third of an update's Python time) is skipped
+        # (bokeh.core.property.validation, the documented switch for update callbacks; in
+        # Bokeh 3.9 it is process-wide, and this is the event loop's thread)
+        with validate(False):
+            self.drawn.update(reuse_shown(data, shown))
 
     # ---- for tests and benchmarks ---------------------------------------------------
     def bokeh_figures(self) -> list[Any]:

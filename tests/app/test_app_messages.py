@@ -1,7 +1,12 @@
 """What a move sends back (issue 8, item 2): the controls' echo with the answer, in one
-message."""
+message, and unchanged columns left off."""
 
+import numpy as np
+from bokeh.document import Document
+from bokeh.document.events import ColumnDataChangedEvent
 from manual_executor import ManualExecutor
+
+from muscle_core import figures
 
 
 def _served_like(document, executor):
@@ -57,3 +62,40 @@ def test_a_preset_moves_the_controls_with_its_answer(document):
     assert dash.controls.lambda_m.box.value == 1.3
     assert dash.controls.chi_bm.slider.value == 0.0015
     assert not any(c.stale for c in dash.controls.widgets.values())
+
+
+def test_only_changed_columns_are_sent():
+    from muscle_dashboard.live import LiveFigure
+
+    muscle_data = figures.force_length_data(__import__("muscle_core").Muscle())
+    fig = LiveFigure(figures.with_lambda_m(muscle_data, 1.2), "(a) Force-length")
+    doc = Document()
+    doc.add_root(fig.block())
+    sent: list[tuple[str, ...]] = []
+    doc.on_change(
+        lambda e: (
+            sent.append(tuple(sorted(e.cols or ())))
+            if isinstance(e, ColumnDataChangedEvent)
+            else None
+        )
+    )
+    fig.show(figures.with_lambda_m(muscle_data, 1.25))  # made afresh, as each request does
+    # the marker's fixed end and the notes' positions, colours and alignment stay
+    assert sorted(sent) == [("stretch",), ("text", "x")]
+    shown = fig.data.layers["notes"]["text"]
+    assert shown[-1].strip() == "λ_M = 1.25"
+    sent.clear()
+    fig.show(figures.with_lambda_m(muscle_data, 1.25))
+    assert sent == []
+
+
+def test_a_column_equal_but_for_nan_bits_or_signed_zero_is_sent():
+    from muscle_dashboard.live import _same
+
+    a = np.array([0.0, np.nan, 1.0])
+    assert _same(a.copy(), a)
+    assert not _same(np.array([-0.0, np.nan, 1.0]), a)
+    assert not _same(a[:2].copy(), a)
+    assert not _same(a.astype(np.float32), a)
+    assert _same(["a", "b"], ["a", "b"]) and not _same(["a"], ["b"])
+    assert not _same([1.0], [1.0])  # only lists of text are compared
