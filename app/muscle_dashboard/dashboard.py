@@ -27,6 +27,7 @@ from typing import Any
 
 import panel as pn
 from bokeh.models import Div
+from tornado.ioloop import IOLoop
 
 from muscle_core.chain import Chain
 from muscle_core.muscle import Muscle
@@ -84,6 +85,8 @@ class Dashboard:
             self.chain.muscle = self.muscle
         self._doc = pn.state.curdoc
         served = self._doc is not None and self._doc.session_context is not None
+        # the session's event loop (Bokeh builds a page on it), for the busy timer
+        self._loop = IOLoop.current() if served else None
         self._holding = False
         self._t_request: dict[int, float] = {}
         self.last_update_ms: float | None = None
@@ -376,12 +379,18 @@ class Dashboard:
             log.debug("session closed before a result arrived")
 
     def _set_busy(self, rid: int) -> None:
-        doc = self._doc
-        if doc is not None and doc.session_context is not None:
-            # an answer within the delay is feedback enough: no busy messages for it
-            doc.add_timeout_callback(partial(self._overlay_if_busy, rid), _OVERLAY_DELAY_MS)
+        if self._loop is not None:
+            # an answer within the delay is feedback enough: no busy messages for it. A
+            # plain timer on the loop: a Bokeh timeout callback (add_timeout_callback) cost
+            # its registration and a run under the document lock on every move, though
+            # most answers come within the delay
+            self._loop.call_later(_OVERLAY_DELAY_MS / 1e3, partial(self._overlay_due, rid))
         else:
             self.spinner.visible = True
+
+    def _overlay_due(self, rid: int) -> None:
+        if self.scheduler.busy and self.scheduler.latest == rid:
+            self._dispatch(partial(self._overlay_if_busy, rid))  # under the document lock
 
     def _overlay_if_busy(self, rid: int) -> None:
         # the spinner only: Panel's loading overlay on the views costs 5-10 ms of server

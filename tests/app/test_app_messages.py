@@ -99,3 +99,25 @@ def test_a_column_equal_but_for_nan_bits_or_signed_zero_is_sent():
     assert not _same(a.astype(np.float32), a)
     assert _same(["a", "b"], ["a", "b"]) and not _same(["a"], ["b"])
     assert not _same([1.0], [1.0])  # only lists of text are compared
+
+
+def test_the_busy_indicator_is_a_timer_shown_only_for_a_slow_answer(document):
+    pool = ManualExecutor()
+    dash = _served_like(document, pool)
+    timers = []
+
+    class Loop:
+        def call_later(self, delay, callback):
+            timers.append((delay, callback))
+
+    dash._loop = Loop()  # as served: no Bokeh timeout callback per move
+    dash.controls.lambda_m.slider.value = 1.3
+    assert [delay for delay, _ in timers] == [0.25] and not dash.spinner.visible
+    timers[0][1]()  # 250 ms on, no answer yet
+    assert dash.spinner.visible
+    pool.finish(0)
+    assert not dash.spinner.visible
+    dash.controls.lambda_m.slider.value = 1.35
+    pool.finish(1)  # answered within the delay
+    timers[1][1]()
+    assert not dash.spinner.visible
