@@ -18,6 +18,7 @@ newest-wins job) only when another of its settings changes, and a click on it se
 from __future__ import annotations
 
 import logging
+import threading
 import time
 from collections.abc import Callable
 from concurrent.futures import Executor
@@ -85,8 +86,10 @@ class Dashboard:
             self.chain.muscle = self.muscle
         self._doc = pn.state.curdoc
         served = self._doc is not None and self._doc.session_context is not None
-        # the session's event loop (Bokeh builds a page on it), for the busy timer
+        # the session's event loop (Bokeh builds a page on it), for the busy timer and
+        # for answers from other threads (_dispatch)
         self._loop = IOLoop.current() if served else None
+        self._loop_thread = threading.get_ident()
         self._holding = False
         self._t_request: dict[int, float] = {}
         self.last_update_ms: float | None = None
@@ -99,7 +102,10 @@ class Dashboard:
             # the URL is cleaned once the page has loaded (see urlstate), then written
             # with each result shown (in the same message as the views)
             refusals = urlstate.apply(location, self.muscle, self.chain)
-            pn.state.onload(partial(self._link_url, location))
+            # Panel runs onload callbacks on its thread pool when the server has one
+            # (--num-threads; panel/io/state.py _schedule_on_load): the URL is written on
+            # the session's loop, under the document lock, as every result's is
+            pn.state.onload(lambda: self._dispatch(partial(self._link_url, location)))
         elif location is not None:
             refusals = urlstate.sync(location, self.muscle, self.chain)
 
@@ -373,10 +379,23 @@ class Dashboard:
                 log.exception("dashboard update failed")
                 self.show_messages([f"update failed: {type(exc).__name__}: {exc}"])
 
-        try:
-            doc.add_next_tick_callback(on_loop)
-        except Exception:  # the session has ended; nothing to show
-            log.debug("session closed before a result arrived")
+        def schedule() -> None:
+            try:
+                doc.add_next_tick_callback(on_loop)
+            except Exception:  # the session has ended; nothing to show
+                log.debug("session closed before a result arrived")
+
+        if self._loop is None or threading.get_ident() == self._loop_thread:
+            schedule()
+        else:
+            # From another thread (a run's future, Panel's onload), the document is only
+            # touched on its loop. Seen before this: a first page at N = 200 whose run
+            # was never collected (no answer to any later move, the worker idle) in 3 of
+            # some 13 benchmark runs on a server that had just served another session;
+            # suspected: Bokeh's held events (the loop's pn.io.hold during an update) are
+            # read and reset without a lock, and a callback added from a thread then can
+            # be lost. Not confirmed, not reported upstream.
+            self._loop.add_callback(schedule)
 
     def _set_busy(self, rid: int) -> None:
         if self._loop is not None:

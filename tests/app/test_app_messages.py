@@ -1,5 +1,8 @@
 """What a move sends back (issue 8, item 2): the controls' echo with the answer, in one
-message, and unchanged columns left off."""
+message, unchanged columns left off, and an answer from another thread handed to the
+session's loop."""
+
+import threading
 
 import numpy as np
 from bokeh.document import Document
@@ -121,3 +124,33 @@ def test_the_busy_indicator_is_a_timer_shown_only_for_a_slow_answer(document):
     pool.finish(1)  # answered within the delay
     timers[1][1]()
     assert not dash.spinner.visible
+
+
+def test_an_answer_from_a_worker_thread_goes_to_the_loop_before_the_document():
+    from muscle_dashboard.dashboard import Dashboard
+
+    dash = Dashboard(executor=None)
+    calls: list[tuple[str, int]] = []
+    scheduled = []
+
+    class Doc:
+        session_context = object()
+
+        def add_next_tick_callback(self, cb):
+            calls.append(("document", threading.get_ident()))
+
+    class Loop:
+        def add_callback(self, cb):
+            calls.append(("loop", threading.get_ident()))
+            scheduled.append(cb)
+
+    dash._doc, dash._loop, dash._loop_thread = Doc(), Loop(), threading.get_ident()
+    worker = threading.Thread(target=dash._dispatch, args=(lambda: None,))
+    worker.start()
+    worker.join()
+    assert calls == [("loop", worker.ident)]  # the document is not touched from there
+    scheduled[0]()  # the loop runs it
+    assert calls[-1] == ("document", threading.get_ident())
+    dash._dispatch(lambda: None)  # on the loop itself: straight to the document
+    assert calls[-1] == ("document", threading.get_ident()) and len(calls) == 3
+    dash._doc = None
