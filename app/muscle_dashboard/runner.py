@@ -225,9 +225,15 @@ class Outcome:
         return self.result is not None and self.result.status == Status.BUDGET
 
 
+#: what holds no arrays, checked first (most of what a PlotData holds: titles, limits)
+_SCALARS = frozenset({str, float, int, bool, bytes, type(None)})
+
+
 def _nbytes(obj: Any, depth: int = 0) -> int:
     """Bytes of the arrays a cache entry holds (arrays, xarray objects, and containers
     or dataclasses of them)."""
+    if type(obj) in _SCALARS:
+        return 0
     size = getattr(obj, "nbytes", None)
     if isinstance(size, int):
         return size
