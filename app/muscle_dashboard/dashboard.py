@@ -457,7 +457,8 @@ class Dashboard:
         try:
             self.controls.refresh_stale()  # the controls' echo of the settings, in this message
             if out.error or out.result is None:
-                self.show_messages([f"could not compute these settings: {out.error}"])
+                # not a refused value ("Not applied:"): these settings were applied
+                self.show_messages([f"these settings: {out.error}"], heading="Could not compute:")
                 return
             snap = out.snapshot
             self.force_length.update(out.force_length)

@@ -262,3 +262,13 @@ def test_an_ended_session_frees_its_dashboard():
     gc.collect()
     assert ref() is None
     # (without release(), Panel 1.9.4's editable sliders' jscallbacks keep it alive)
+
+
+def test_a_run_that_could_not_be_computed_is_not_called_a_refusal(dashboard):
+    from muscle_dashboard.runner import Outcome, Snapshot
+
+    snap = Snapshot.of(99, dashboard.muscle, dashboard.chain)
+    dashboard._show(Outcome(snap, error="the server's worker process stopped during this run"))
+    shown = dashboard.messages.object
+    assert shown.startswith("<b>Could not compute:</b>") and "worker process stopped" in shown
+    assert "Not applied" not in shown
