@@ -47,6 +47,22 @@ def _piece_table(pp: PiecewisePolynomial) -> Array:
     return np.column_stack([starts, pp.shifts, pp.coeffs])
 
 
+def _piece_py(table, x):  # pragma: no cover - compiled by numba
+    """A piecewise polynomial of :func:`_piece_table` at x: the piece whose left
+    breakpoint is the last one <= x, by Horner's rule in (x - its shift)."""
+    k = 0
+    while k + 1 < table.shape[0] and table[k + 1, 0] <= x:
+        k += 1
+    dx = x - table[k, 1]
+    v = table[k, 2]
+    for j in range(3, table.shape[1]):
+        v = v * dx + table[k, j]
+    return v
+
+
+_piece = _piece_py  # compiled by _compiled(), before _rhs_py, which calls it
+
+
 def _rhs_py(y, out, p, fa, fv, fp):  # pragma: no cover - compiled by numba
     """dy/dt of the chain; see :class:`~muscle_core.chain.ChainODE` (the same formulas).
 
@@ -74,22 +90,7 @@ def _rhs_py(y, out, p, fa, fv, fp):  # pragma: no cover - compiled by numba
             if fa_lo <= lam <= fa_hi:
                 for k in range(fa.shape[1]):
                     fa_v += fa[0, k] * math.sin(fa[1, k] * lam + fa[2, k])
-            # F_V and F_P: the piece whose left breakpoint is the last one <= the input
-            k = 0
-            while k + 1 < fv.shape[0] and fv[k + 1, 0] <= e:
-                k += 1
-            dx = e - fv[k, 1]
-            fv_v = fv[k, 2]
-            for j in range(3, fv.shape[1]):
-                fv_v = fv_v * dx + fv[k, j]
-            k = 0
-            while k + 1 < fp.shape[0] and fp[k + 1, 0] <= lam:
-                k += 1
-            dx = lam - fp[k, 1]
-            fp_v = fp[k, 2]
-            for j in range(3, fp.shape[1]):
-                fp_v = fp_v * dx + fp[k, j]
-            f = fa_v * fv_v * activation + fp_v
+            f = fa_v * _piece(fv, e) * activation + _piece(fp, lam)
             if chi != 0.0:
                 nh = 0.0
                 if lam >= 1.0:
@@ -129,9 +130,12 @@ def _compiled() -> Callable[..., None] | None:
         import numba
     except ImportError:
         return None
+    global _piece
     try:
+        _piece = numba.njit(cache=True, nogil=True, inline="always")(_piece_py)
         return numba.njit(cache=True, nogil=True)(_rhs_py)
     except RuntimeError:  # numba found no writable cache directory
+        _piece = numba.njit(nogil=True, inline="always")(_piece_py)
         return numba.njit(nogil=True)(_rhs_py)
 
 
