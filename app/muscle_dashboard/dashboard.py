@@ -154,6 +154,7 @@ class Dashboard:
             first.spectrum,
             text.SPECTRUM,
             layout.HEADERS["spectrum"],
+            title_chars=layout.SIDE_TITLE_CHARS,
             sizing_mode=None,
             width=layout.SPECTRUM_WIDTH,
         )

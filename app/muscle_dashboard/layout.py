@@ -64,6 +64,8 @@ SPECTRUM_WIDTH = 600
 #: follows the window (--side-width in CSS; wider in presentation mode)
 SIDE_WIDTH = 520
 SIDE_STYLE = {"width": "var(--side-width)", "flex": "0 0 var(--side-width)"}
+#: a title line in that column, at 16 px (12 pt) bold, fits 340 px up to this length
+SIDE_TITLE_CHARS = 38
 #: the stage fills the window below the page's header, the tabs and the top row
 STAGE_HEIGHT = "calc(100vh - 135px)"
 MIN_STAGE_HEIGHT = 560

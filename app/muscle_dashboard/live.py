@@ -78,6 +78,22 @@ def reuse_shown(data: PlotData, shown: PlotData) -> PlotData:
     return dataclasses.replace(data, layers=layers)
 
 
+def wrap_title(title: str, chars: int) -> str:
+    """``title`` with each line longer than ``chars`` broken after commas."""
+    out = []
+    for line in title.split("\n"):
+        parts = line.split(", ")
+        current = parts[0]
+        for part in parts[1:]:
+            if len(current) + 2 + len(part) > chars:
+                out.append(current + ",")
+                current = part
+            else:
+                current += ", " + part
+        out.append(current)
+    return "\n".join(out)
+
+
 class LiveFigure:
     """One live figure of one session. ``data`` is what is on screen.
 
@@ -89,10 +105,20 @@ class LiveFigure:
     end (benchmarks/browser.py, medians of 5 and 3 in one run).
     """
 
-    def __init__(self, data: PlotData, header: str | None = None) -> None:
+    def __init__(
+        self, data: PlotData, header: str | None = None, *, title_chars: int | None = None
+    ) -> None:
         self.header = header
-        self.drawn = BokehFigure(data)
+        #: a plot's title does not wrap: in a narrow column its lines are broken after a
+        #: comma to at most this many characters (None: as muscle_core wrote them)
+        self.title_chars = title_chars
+        self.drawn = BokehFigure(self._titled(data))
         self.heading = heading(header) if header is not None else None
+
+    def _titled(self, data: PlotData) -> PlotData:
+        if self.title_chars is None:
+            return data
+        return dataclasses.replace(data, title=wrap_title(data.title, self.title_chars))
 
     @property
     def data(self) -> PlotData:
@@ -116,7 +142,7 @@ class LiveFigure:
         # (bokeh.core.property.validation, the documented switch for update callbacks; in
         # Bokeh 3.9 it is process-wide, and this is the event loop's thread)
         with validate(False):
-            self.drawn.update(reuse_shown(data, shown))
+            self.drawn.update(reuse_shown(self._titled(data), shown))
 
     # ---- for tests and benchmarks ---------------------------------------------------
     def bokeh_figures(self) -> list[Any]:

@@ -49,8 +49,16 @@ def explain(text: str) -> Div:
 class FigureView:
     """A live figure with its heading and explanation: (a) force-length, (b) spectrum."""
 
-    def __init__(self, initial: PlotData, text: str, header: str | None = None, **params: Any):
-        self.figure = LiveFigure(initial, header)
+    def __init__(
+        self,
+        initial: PlotData,
+        text: str,
+        header: str | None = None,
+        *,
+        title_chars: int | None = None,
+        **params: Any,
+    ):
+        self.figure = LiveFigure(initial, header, title_chars=title_chars)
         self.text = text
         self._params = params
 

@@ -183,3 +183,22 @@ def test_a_new_document_gets_its_own_figure():
     Document().add_root(b.figure)
     assert summary(a.figure) == summary(b.figure)
     assert a.sources["curves"].data["total"] is b.sources["curves"].data["total"]  # shared
+
+
+def test_a_title_in_a_narrow_column_is_broken_after_commas():
+    from muscle_dashboard.live import wrap_title
+
+    title = (
+        "λ_M = 1.15, N = 17, χ_BM = 0: unstable\nmax Re ω: damped 1.4 1/s, undamped 1.72e+03 1/s"
+    )
+    lines = wrap_title(title, 38).split("\n")
+    assert lines == [
+        "λ_M = 1.15, N = 17, χ_BM = 0: unstable",
+        "max Re ω: damped 1.4 1/s,",
+        "undamped 1.72e+03 1/s",
+    ]
+    assert wrap_title(title, 80) == title
+    fig = LiveFigure(figures.force_length_data(Muscle(), 1.15), "(a)", title_chars=30)
+    assert all(len(line) <= 31 for line in fig.figure.title.text.split("\n")[:-1])
+    fig.show(figures.force_length_data(Muscle(chi_bm=0.002), 1.15))
+    assert "\n" in fig.figure.title.text and "χ_BM = 0.002" in fig.figure.title.text

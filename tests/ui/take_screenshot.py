@@ -59,9 +59,14 @@ def main(out: str = "docs/screenshot.png", width: int = 1600, height: int = 2480
             page = browser.new_page(viewport={"width": width, "height": height})
             page.goto(url)
             page.wait_for_selector('.status[data-verdict="splits"]', timeout=120_000)
-            # the player's slider: frame 100 of 201 is t = 3 s
-            slider = page.locator(".bk-panel-models-widgets-Player input[type=range]").first
-            slider.evaluate("(el) => { el.value = 100; el.dispatchEvent(new Event('input')); }")
+            # the player's frame slider (a Bokeh Slider): frame 100 of 201 is t = 3 s
+            page.evaluate(
+                """() => {
+                  for (const doc of Bokeh.documents)
+                    for (const m of doc._all_models.values())
+                      if ((m.css_classes ?? []).includes('player-frame')) m.value = 100;
+                }"""
+            )
             page.wait_for_selector('[data-frame="100"]', timeout=60_000)
             page.wait_for_timeout(2500)
             target = ROOT / out
