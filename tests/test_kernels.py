@@ -78,3 +78,21 @@ def test_switched_off_by_the_environment():
     env = {**os.environ, "MUSCLE_CORE_JIT": "0"}
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
     assert out.stdout.strip() == "False", out.stderr
+
+
+def test_a_kernel_numba_cannot_compile_falls_back_to_numpy(monkeypatch):
+    def broken(kernel):
+        raise RuntimeError("LLVM says no")
+
+    monkeypatch.setattr(kernels, "_first_call", broken)
+    kernels._compiled.cache_clear()
+    try:
+        with pytest.warns(RuntimeWarning, match="LLVM says no.*numpy path"):
+            assert not kernels.enabled()
+        chain = Chain(Muscle(), segments=17, lambda_m=1.15)
+        assert ChainODE(chain)._compiled is None
+        assert simulate(chain).success
+    finally:
+        kernels._compiled.cache_clear()
+    monkeypatch.undo()
+    assert kernels.enabled()

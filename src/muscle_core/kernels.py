@@ -21,6 +21,7 @@ from __future__ import annotations
 import functools
 import math
 import os
+import warnings
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
@@ -109,21 +110,16 @@ def enabled() -> bool:
 
 
 def warm() -> None:
-    """Compile (or load from numba's cache) now, for the argument types CVODE passes (a
-    read-only state), so that a server's first run does not wait for it."""
-    from .chain import Chain
-    from .muscle import Muscle
-
-    rhs = chain_rhs(Muscle(), 1.0, 1.0, 1.0)
-    if rhs is None:
-        return
-    y = np.zeros(2 * (Chain.param.segments.bounds[0] - 1))
-    y.flags.writeable = False
-    rhs(y, np.empty(y.size))
+    """Compile (or load from numba's cache) now, so that a server's first run does not
+    wait for it (:func:`chain_rhs` does the same on first use)."""
+    _compiled()
 
 
 @functools.cache
 def _compiled() -> Callable[..., None] | None:
+    """The compiled kernel, compiled here for the arguments CVODE passes (a read-only
+    state); None without numba, with MUSCLE_CORE_JIT=0, or if numba fails on it (then a
+    warning says so and the numpy path runs)."""
     if os.environ.get("MUSCLE_CORE_JIT", "1").strip() == "0":
         return None
     try:
@@ -132,11 +128,55 @@ def _compiled() -> Callable[..., None] | None:
         return None
     global _piece
     try:
-        _piece = numba.njit(cache=True, nogil=True, inline="always")(_piece_py)
-        return numba.njit(cache=True, nogil=True)(_rhs_py)
-    except RuntimeError:  # numba found no writable cache directory
-        _piece = numba.njit(nogil=True, inline="always")(_piece_py)
-        return numba.njit(nogil=True)(_rhs_py)
+        try:
+            _piece = numba.njit(cache=True, nogil=True, inline="always")(_piece_py)
+            kernel = numba.njit(cache=True, nogil=True)(_rhs_py)
+        except RuntimeError:  # numba found no writable cache directory
+            _piece = numba.njit(nogil=True, inline="always")(_piece_py)
+            kernel = numba.njit(nogil=True)(_rhs_py)
+        _first_call(kernel)
+    except Exception as exc:  # a broken numba or LLVM must not stop a run
+        warnings.warn(
+            f"muscle_core.kernels: numba could not compile the chain's right-hand side "
+            f"({type(exc).__name__}: {exc}); the numpy path is used",
+            RuntimeWarning,
+            stacklevel=2,
+        )
+        return None
+    return kernel
+
+
+def _first_call(kernel: Callable[..., None]) -> None:
+    from .muscle import Muscle
+
+    args = _arguments(Muscle(), 1.0, 1.0, 1.0)
+    y = np.zeros(4)
+    y.flags.writeable = False
+    kernel(y, np.empty(4), *args)
+
+
+def _arguments(muscle: Muscle, lambda_m: float, eps0: float, gain: float) -> tuple[Array, ...]:
+    """(p, fa, fv, fp): the kernel's constants for this muscle (sfu curves)."""
+    fam, base = muscle.family, muscle.base
+    active, fv, fp = fam.active, fam.velocity.piecewise, fam.passive.piecewise
+    if not isinstance(active, SFUActiveForceLength) or fv is None or fp is None:
+        raise ValueError(f"the compiled kernel is for the sfu curves; got {muscle.curves!r}")
+    p = np.array(
+        [
+            lambda_m,
+            eps0,
+            gain,
+            float(muscle.chi_bm),
+            float(muscle.activation),
+            active.l_min,
+            active.l_max,
+            base.kappa_ratio,
+            base.lame_mu,
+            base.lame_lambda,
+        ]
+    )
+    fa = np.ascontiguousarray(np.vstack([active.a, active.b, active.c]))
+    return p, fa, _piece_table(fv), _piece_table(fp)
 
 
 def chain_rhs(muscle: Muscle, lambda_m: float, eps0: float, gain: float) -> RHS | None:
@@ -154,25 +194,7 @@ def chain_rhs(muscle: Muscle, lambda_m: float, eps0: float, gain: float) -> RHS 
         or fam.passive.piecewise is None
     ):
         return None
-    base = muscle.base
-    active = fam.active
-    p = np.array(
-        [
-            lambda_m,
-            eps0,
-            gain,
-            float(muscle.chi_bm),
-            float(muscle.activation),
-            active.l_min,
-            active.l_max,
-            base.kappa_ratio,
-            base.lame_mu,
-            base.lame_lambda,
-        ]
-    )
-    fa = np.ascontiguousarray(np.vstack([active.a, active.b, active.c]))
-    fv = _piece_table(fam.velocity.piecewise)
-    fp = _piece_table(fam.passive.piecewise)
+    p, fa, fv, fp = _arguments(muscle, lambda_m, eps0, gain)
 
     def rhs(y: Array, out: Array) -> None:
         kernel(y, out, p, fa, fv, fp)
