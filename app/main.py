@@ -8,10 +8,13 @@ the server process for a class (after the first page).
 from contextlib import nullcontext
 
 import panel as pn
-from muscle_dashboard import server, urlstate
+from muscle_dashboard import bokeh_fixes, server, urlstate
 from muscle_dashboard.dashboard import Dashboard
 from panel.io.resources import get_dist_path
 
+# three of Bokeh's per-model costs, contained: a page open took 0.36 s of server CPU,
+# 0.22 s with them (docs/upstream-bokeh-per-model-costs.md)
+bokeh_fixes.install()
 pn.extension(notifications=False, design="bootstrap")
 
 doc = pn.state.curdoc

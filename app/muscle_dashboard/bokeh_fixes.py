@@ -1,0 +1,183 @@
+"""Contained fixes for three costs that Bokeh 3.9 pays for every model of a page.
+
+A dashboard page is some 220 Bokeh models. Bokeh recomputes, for each of them, facts
+that depend only on the model's class, and reads every property to serialise the few
+that are set:
+
+1. **Serialisation** (:func:`query_properties_with_values`). ``HasProps.to_serializable``
+   asks ``query_properties_with_values(include_defaults=False)``, which reads the value
+   of *every* property (each unset one through its default: the overridden defaults of
+   the whole MRO, a copy and a validation) and then keeps only those that were set or
+   have an unstable default. The full read has one other effect: a required property
+   never set raises ``UnsetValueError`` (bokeh/bokeh#12565). This version reads the
+   properties it keeps, and those without a default (so that the error is the same).
+   Unstable defaults are filled in by ``HasProps.__init__`` (bokeh/bokeh#11959), so the
+   properties it does not read have no side effect to keep.
+2. **Unstable defaults at construction** (:func:`has_unstable_default`).
+   ``HasProps.__init__`` asks every property of the new model whether its default is
+   unstable, which walks the property's type parameters (and theirs) each time; the
+   answer depends on the property and the model's class only, and is kept per pair.
+3. **Overridden defaults** (:func:`overridden_defaults`). ``HasProps._overridden_defaults``
+   merges ``__overridden_defaults__`` along the class's MRO at every read of an unset
+   property; it is kept per class (read-only: Bokeh's callers only read it).
+
+Measured in-process (benchmarks/classroom_profile.py, medians of 15 pages, two runs): a
+page cost 0.312-0.315 s of CPU without them and 0.177-0.182 s with them (serialising it:
+99 against 18 ms); served, 0.357 against 0.218 s (benchmarks/classroom.py).
+tests/app/test_app_bokeh_fixes.py holds each to Bokeh's own method (every model class,
+every model of a page, and a whole page's JSON built both ways).
+
+:func:`install` puts them in place only on the Bokeh versions they were checked on
+(:data:`CHECKED`); on any other it leaves Bokeh as it is and logs that
+(``MUSCLE_DASHBOARD_BOKEH_FIXES=0`` leaves it as it is too). The upstream
+report: docs/upstream-bokeh-per-model-costs.md.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from collections.abc import Callable, Mapping
+from types import MappingProxyType
+from typing import Any
+
+import bokeh
+from bokeh.core.has_props import HasProps
+from bokeh.core.property.descriptors import PropertyDescriptor
+from bokeh.core.property.singletons import Undefined
+from bokeh.core.property.wrappers import PropertyValueContainer
+
+__all__ = [
+    "CHECKED",
+    "ORIGINAL",
+    "has_unstable_default",
+    "install",
+    "installed",
+    "overridden_defaults",
+    "query_properties_with_values",
+]
+
+log = logging.getLogger("muscle_dashboard")
+
+#: Bokeh versions whose methods these were compared with
+CHECKED = ("3.9.2",)
+#: Bokeh's own methods, by the name this module replaces (the tests' reference)
+ORIGINAL: dict[str, Any] = {
+    "query_properties_with_values": HasProps.query_properties_with_values,
+    "has_unstable_default": PropertyDescriptor.has_unstable_default,
+    "_overridden_defaults": HasProps.__dict__["_overridden_defaults"].__func__,
+}
+
+_OVERRIDDEN: dict[type, Mapping[str, Any]] = {}
+_UNSTABLE: dict[tuple[PropertyDescriptor[Any], type], bool] = {}
+_UNDEFINED: dict[type, frozenset[str]] = {}
+_warned: list[bool] = []
+
+
+def overridden_defaults(cls: type[HasProps]) -> Mapping[str, Any]:
+    """Bokeh's ``HasProps._overridden_defaults``, merged once per class (read-only)."""
+    merged = _OVERRIDDEN.get(cls)
+    if merged is None:
+        merged = _OVERRIDDEN[cls] = MappingProxyType(ORIGINAL["_overridden_defaults"](cls))
+    return merged
+
+
+def has_unstable_default(self: PropertyDescriptor[Any], obj: HasProps) -> bool:
+    """Bokeh's ``PropertyDescriptor.has_unstable_default``, answered once per model class."""
+    key = (self, type(obj))
+    answer = _UNSTABLE.get(key)
+    if answer is None:
+        answer = _UNSTABLE[key] = bool(ORIGINAL["has_unstable_default"](self, obj))
+    return answer
+
+
+def _undefined_by_default(cls: type[HasProps]) -> frozenset[str]:
+    """The properties of ``cls`` without a default (reading them unset raises)."""
+    names = _UNDEFINED.get(cls)
+    if names is None:
+        overridden = ORIGINAL["_overridden_defaults"](cls)
+        names = frozenset(
+            name
+            for name in cls.properties(_with_props=True)
+            if overridden.get(name, cls.lookup(name).property._default) is Undefined
+        )
+        _UNDEFINED[cls] = names
+    return names
+
+
+def query_properties_with_values(
+    self: HasProps,
+    query: Callable[[Any], bool],
+    *,
+    include_defaults: bool = True,
+    include_undefined: bool = False,
+) -> dict[str, Any]:
+    """Bokeh's ``HasProps.query_properties_with_values``, reading only what it returns."""
+    if include_defaults:
+        return ORIGINAL["query_properties_with_values"](
+            self, query, include_defaults=True, include_undefined=include_undefined
+        )
+    themed = self.themed_values() or {}
+    selected = self._property_values.keys() | self._unstable_default_values.keys() | themed.keys()
+    undefined = _undefined_by_default(type(self))
+    result: dict[str, Any] = {}
+    for key in self.properties(_with_props=True):  # Bokeh's order
+        if key not in selected and key not in undefined:
+            continue
+        descriptor = self.lookup(key)
+        if not query(descriptor):
+            continue
+        if key not in selected:
+            # never set and without a default: Bokeh raises UnsetValueError, or, asked
+            # to include such properties, returns them as Undefined
+            if include_undefined:
+                result[key] = Undefined
+            else:
+                descriptor.get_value(self)
+            continue
+        value = descriptor.get_value(self)
+        if (
+            key not in themed
+            and isinstance(value, PropertyValueContainer)
+            and key in self._unstable_default_values
+        ):
+            continue  # an unmodified container default, as Bokeh weeds it out
+        result[key] = value
+    return result
+
+
+def installed() -> bool:
+    """Whether Bokeh uses this module's versions."""
+    return HasProps.query_properties_with_values is query_properties_with_values
+
+
+def install() -> bool:
+    """Put the three in place for every Bokeh model of this process, if this Bokeh is one
+    they were checked on. Returns whether they are in use."""
+    if installed():
+        return True
+    off = os.environ.get("MUSCLE_DASHBOARD_BOKEH_FIXES", "1").strip() == "0"
+    if off or bokeh.__version__ not in CHECKED:
+        if not _warned:  # once per process
+            _warned.append(True)
+            if off:
+                log.info("MUSCLE_DASHBOARD_BOKEH_FIXES=0: Bokeh's own per-model costs")
+            else:
+                log.warning(
+                    "bokeh %s: its per-model costs are left as they are (the fixes were "
+                    "checked on %s); a page open costs some 40 %% more",
+                    bokeh.__version__,
+                    ", ".join(CHECKED),
+                )
+        return False
+    HasProps._overridden_defaults = classmethod(overridden_defaults)  # type: ignore[assignment]
+    PropertyDescriptor.has_unstable_default = has_unstable_default  # type: ignore[method-assign]
+    HasProps.query_properties_with_values = query_properties_with_values  # type: ignore[method-assign]
+    return True
+
+
+def uninstall() -> None:
+    """Bokeh's own methods again (for tests)."""
+    HasProps._overridden_defaults = classmethod(ORIGINAL["_overridden_defaults"])  # type: ignore[assignment]
+    PropertyDescriptor.has_unstable_default = ORIGINAL["has_unstable_default"]  # type: ignore[method-assign]
+    HasProps.query_properties_with_values = ORIGINAL["query_properties_with_values"]  # type: ignore[method-assign]

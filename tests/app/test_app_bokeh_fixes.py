@@ -1,0 +1,147 @@
+"""The contained Bokeh fixes (muscle_dashboard.bokeh_fixes) against Bokeh's own methods."""
+
+import json
+import re
+
+import pytest
+from bokeh.core.has_props import HasProps
+from bokeh.core.property.descriptors import UnsetValueError
+from bokeh.document import Document
+from bokeh.model import Model
+from bokeh.models import Plot, Slider
+from muscle_dashboard import bokeh_fixes as bf
+
+
+@pytest.fixture
+def bokeh_own():
+    """Bokeh's own methods for the test, whatever was installed before; restored after."""
+    was = bf.installed()
+    bf.uninstall()
+    yield
+    if was:
+        bf.install()
+    else:
+        bf.uninstall()
+
+
+def _model_classes() -> list[type]:
+    import bokeh.models  # noqa: F401  (every model class registered)
+    import panel.models  # noqa: F401
+
+    return sorted(Model.model_class_reverse_map.values(), key=lambda c: c.__qualified_model__)
+
+
+def _page() -> Document:
+    """A whole dashboard page, every tab built (map, trajectories, paper, downloads)."""
+    import panel as pn
+    from muscle_dashboard import layout
+    from muscle_dashboard.dashboard import Dashboard
+
+    doc = Document()
+    dash = Dashboard(executor=None)
+    root = pn.Column(
+        *dash.sidebar(), *dash.main(), layout._more(dash), *layout._paper(dash)
+    ).get_root(doc)
+    doc.add_root(root)
+    doc._test_dash = dash  # kept alive with the document
+    return doc
+
+
+def _normalised_json(doc: Document) -> str:
+    """The document as sent, buffers inline, with model ids and Panel's object names
+    ("Bokeh00126") numbered by first appearance: two builds of one page differ only there."""
+    text = json.dumps(doc.to_json(deferred=False), sort_keys=True, default=repr)
+    ids: dict[str, str] = {}
+    return re.sub(
+        r'"(p\d+|[A-Z][A-Za-z]*\d{5})"',
+        lambda m: ids.setdefault(m.group(0), f'"#{len(ids)}"'),
+        text,
+    )
+
+
+def test_a_page_built_and_sent_with_the_fixes_is_the_page_without_them(bokeh_own):
+    without = _normalised_json(_page())
+    assert bf.install()
+    with_fixes = _normalised_json(_page())
+    assert len(with_fixes) > 50_000
+    assert with_fixes == without
+
+
+@pytest.mark.parametrize("include_undefined", [False, True])
+def test_every_page_model_gives_bokehs_properties(bokeh_own, include_undefined):
+    doc = _page()
+
+    def serialized(d):
+        return d.serialized
+
+    theirs_fn = bf.ORIGINAL["query_properties_with_values"]
+    for model in doc.models:
+        theirs = theirs_fn(
+            model, serialized, include_defaults=False, include_undefined=include_undefined
+        )
+        ours = bf.query_properties_with_values(
+            model, serialized, include_defaults=False, include_undefined=include_undefined
+        )
+        assert list(ours) == list(theirs), type(model).__name__  # same keys, same order
+        for key, value in theirs.items():
+            assert ours[key] is value or ours[key] == value, (type(model).__name__, key)
+    assert len(doc.models) > 250
+
+
+def test_every_model_class_has_bokehs_class_facts():
+    classes = _model_classes()
+    assert len(classes) > 300
+    for cls in classes:
+        assert dict(bf.overridden_defaults(cls)) == bf.ORIGINAL["_overridden_defaults"](cls)
+        stand_in = object.__new__(cls)  # has the class's attributes, needs no __init__
+        for name in cls.properties(_with_props=True):
+            descriptor = cls.lookup(name)
+            answers = []
+            for method in (bf.ORIGINAL["has_unstable_default"], bf.has_unstable_default):
+                try:
+                    answers.append(bool(method(descriptor, stand_in)))
+                except AttributeError as exc:  # a deprecated alias: Bokeh's fails as well
+                    answers.append(type(exc))
+            assert answers[0] == answers[1], (cls, name)
+
+
+def test_overridden_defaults_cannot_be_changed_through_the_cache():
+    with pytest.raises(TypeError):
+        bf.overridden_defaults(Plot)["outline_line_color"] = "red"  # type: ignore[index]
+
+
+def test_an_unset_required_property_still_raises_or_is_undefined():
+    slider = Slider(start=0, end=1, step=0.1)  # no value: Bokeh refuses to serialise it
+    methods = (bf.ORIGINAL["query_properties_with_values"], bf.query_properties_with_values)
+    for method in methods:
+        with pytest.raises(UnsetValueError, match="value"):
+            method(slider, lambda d: d.serialized, include_defaults=False)
+    both = [
+        method(slider, lambda d: d.serialized, include_defaults=False, include_undefined=True)
+        for method in methods
+    ]
+    assert both[0] == both[1] and "value" in both[0]
+
+
+def test_themed_values_are_kept():
+    plot = Plot()
+    plot.apply_theme({"min_border_left": 3, "outline_line_color": "red"})
+    ours = bf.query_properties_with_values(plot, lambda d: d.serialized, include_defaults=False)
+    assert ours["min_border_left"] == 3 and ours["outline_line_color"] == "red"
+    theirs = bf.ORIGINAL["query_properties_with_values"](
+        plot, lambda d: d.serialized, include_defaults=False
+    )
+    assert list(ours) == list(theirs)
+
+
+def test_an_unchecked_bokeh_or_the_switch_leaves_bokeh_alone(bokeh_own, monkeypatch, caplog):
+    monkeypatch.setattr(bf.bokeh, "__version__", "9.9.9")
+    monkeypatch.setattr(bf, "_warned", [])
+    assert bf.install() is False and not bf.installed()
+    assert "9.9.9" in caplog.text
+    assert HasProps.query_properties_with_values is bf.ORIGINAL["query_properties_with_values"]
+    monkeypatch.setattr(bf.bokeh, "__version__", bf.CHECKED[0])
+    monkeypatch.setenv("MUSCLE_DASHBOARD_BOKEH_FIXES", "0")
+    assert bf.install() is False and not bf.installed()
+    monkeypatch.delenv("MUSCLE_DASHBOARD_BOKEH_FIXES")
+    assert bf.install() is True and bf.installed()
