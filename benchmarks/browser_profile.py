@@ -12,9 +12,9 @@ benchmarks/results/browser_profile_<target>_<case>_<backend>.json.
     .venv/bin/python benchmarks/browser_profile.py --case split1000 --backend canvas
     .venv/bin/python benchmarks/browser_profile.py --case play --target main=ref:main
 
-Cases: ``lambda`` (lambda_M typed at N = 17), ``segments`` (N typed 17 -> 21),
-``split1000`` (N typed 1000 at lambda_M = 1.15: a split run), ``play`` (5 s of the
-animation at N = 17).
+Cases: ``lambda`` (lambda_M typed at N = 17), ``chi`` (chi_BM typed 0 -> 0.004),
+``segments`` (N typed 17 -> 21), ``split1000`` (N typed 1000 at lambda_M = 1.15: a split
+run), ``play`` (5 s of the animation at N = 17).
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ from typing import Any
 import _common
 import browser as bench
 
-CASES = ("lambda", "segments", "split1000", "play")
+CASES = ("lambda", "chi", "segments", "split1000", "play")
 
 
 def _origin(url: str) -> str:
@@ -89,7 +89,7 @@ def summarise(profile: dict[str, Any], top: int) -> dict[str, Any]:
 async def profile_case(target: bench.Target, args: argparse.Namespace) -> dict[str, Any]:
     from playwright.async_api import async_playwright
 
-    query = {"lambda": "", "segments": "", "split1000": "?lambda_m=1.15", "play": ""}[args.case]
+    query = {"split1000": "?lambda_m=1.15"}.get(args.case, "")
     log_dir = Path(tempfile.mkdtemp(prefix="browser-profile-"))
     with bench.Server(target, log_dir, args.server) as server:
         async with async_playwright() as pw:
@@ -118,6 +118,7 @@ async def profile_case(target: bench.Target, args: argparse.Namespace) -> dict[s
                 else:
                     control, value = {
                         "lambda": ("lambda_m", 1.2),
+                        "chi": ("chi_bm", 0.004),
                         "segments": ("segments", 21),
                         "split1000": ("segments", 1000),
                     }[args.case]

@@ -17,6 +17,7 @@ from typing import Any
 
 from bokeh.events import Tap
 from bokeh.models import Button, Column, CustomJSHover, Div, HoverTool, Row
+from panel.models import HTML as PanelHTML
 
 from muscle_core import figures
 from muscle_core.figures import PlotData
@@ -166,7 +167,14 @@ class MapView(FigureView):
 
 class StatusView:
     """(e) The verdict (HTML made by :mod:`.status`) between its heading and its
-    explanation, all in one Div."""
+    explanation, all in one HTML model.
+
+    Panel's ``HTML`` model, not Bokeh's ``Div``: the status changes with every answer,
+    and BokehJS re-renders a Div whose text changes and then lays out the whole page
+    again (``MarkupView`` -> ``LayoutDOMView.rerender`` -> ``compute_layout`` from the
+    root), where Panel's model sets its content's ``innerHTML`` and nothing else
+    (panel.js ``HTMLView.set_html``). The text goes HTML-escaped, as Panel's HTML pane
+    sends it (the view decodes it)."""
 
     def __init__(self, html_text: str, header: str = "", text: str = "", width: int = 480):
         self.header = (
@@ -180,11 +188,12 @@ class StatusView:
             else ""
         )
         self._html = html_text
-        self.div = Div(
-            text=self._compose(),
+        self.div = PanelHTML(
+            text=html.escape(self._compose()),
             css_classes=["status-panel"],
             width=width,
             styles={"font-size": "1.05em"},
+            run_scripts=False,
         )
 
     def _compose(self) -> str:
@@ -197,9 +206,9 @@ class StatusView:
 
     def show(self, html_text: str) -> None:
         self._html = html_text
-        self.div.text = self._compose()
+        self.div.text = html.escape(self._compose())
 
-    def models(self) -> Div:
+    def models(self) -> PanelHTML:
         return self.div
 
 

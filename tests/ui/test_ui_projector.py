@@ -70,9 +70,11 @@ HEADINGS = """() => {
   const out = [];
   const walk = (v) => {
     const m = v.model;
+    // a Bokeh Div, or Panel's HTML model (the status: its text is HTML-escaped)
     const titled = (m) => (m.css_classes ?? []).includes('view-title') ||
-                          String(m.text).includes('class="view-title"');
-    if (m && m.type === 'Div' && titled(m)) {
+                          String(m.text).includes('class="view-title"') ||
+                          String(m.text).includes('class=&quot;view-title&quot;');
+    if (m && (m.type === 'Div' || String(m.type).endsWith('.HTML')) && titled(m)) {
       const r = v.el.getBoundingClientRect();
       if (r.width > 0) out.push([String(m.text).replace(/<[^>]*>/g, ' '), r.left, r.top]);
     }
