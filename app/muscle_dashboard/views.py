@@ -77,7 +77,7 @@ class FigureView:
 
 
 class TrajectoryView(FigureView):
-    """(d) Fig. 3 style trajectories; ``mark(t)`` moves the current-frame marker."""
+    """(f) Fig. 3 style trajectories; ``mark(t)`` moves the current-frame marker."""
 
     def __init__(
         self, data: PlotData, text: str, time: float | None = None, header: str | None = None
@@ -97,7 +97,7 @@ class TrajectoryView(FigureView):
 
 
 class MapView(FigureView):
-    """(f) The stability map; a click on it calls ``on_pick(lambda_m, chi_bm)``."""
+    """(e) The stability map; a click on it calls ``on_pick(lambda_m, chi_bm)``."""
 
     def __init__(
         self,
@@ -166,7 +166,7 @@ class MapView(FigureView):
 
 
 class StatusView:
-    """(e) The verdict (HTML made by :mod:`.status`) between its heading and its
+    """(d) The verdict (HTML made by :mod:`.status`) between its heading and its
     explanation, all in one HTML model.
 
     Panel's ``HTML`` model, not Bokeh's ``Div``: the status changes with every answer,
