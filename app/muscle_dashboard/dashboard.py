@@ -181,6 +181,9 @@ class Dashboard:
         self.map_pane: Any = None
         # built when first shown (layout's lazy cards and tabs)
         self._trajectories: TrajectoryView | None = None
+        #: the map and the trajectories are on a tab not shown: they are brought up to
+        #: date when it is shown again (show_tab), not with every answer and frame
+        self._map_tab_hidden = False
         self._map: MapView | None = None
         self._map_key: Any = None
         self._paper: Any = None
@@ -461,18 +464,15 @@ class Dashboard:
                 # not a refused value ("Not applied:"): these settings were applied
                 self.show_messages([f"these settings: {out.error}"], heading="Could not compute:")
                 return
-            snap = out.snapshot
             self.force_length.update(out.force_length)
             self.spectrum.update(out.spectrum)
             if out.result is not self.current.result:
                 self.chain_view.set_run(out.result, split_at=_split_at(out))
                 if self._downloads is not None:
                     self._downloads.run_changed()
-            if self._trajectories is not None:
-                self._trajectories.update(out.trajectories, self.chain_view.time)
-            if self._map is not None:
-                self._map.mark(snap.lambda_m, snap.chi_bm)
             self.current = out
+            if not self._map_tab_hidden:
+                self._follow_map_tab()
             t0 = self._t_request.get(out.id)
             self.last_update_ms = None if t0 is None else 1e3 * (time.perf_counter() - t0)
             self.status.show(status_html(out, server_ms=self.last_update_ms))
@@ -486,8 +486,27 @@ class Dashboard:
                 self._set_loading(False)
 
     def _on_frame(self, time_s: float) -> None:
-        if self._trajectories is not None:
+        if self._trajectories is not None and not self._map_tab_hidden:
             self._trajectories.mark(time_s)
+
+    def _follow_map_tab(self) -> None:
+        """The map's marker and the trajectories of what is on screen (if built)."""
+        out = self.current
+        if self._trajectories is not None:
+            self._trajectories.update(out.trajectories, self.chain_view.time)
+        if self._map is not None:
+            self._map.mark(out.snapshot.lambda_m, out.snapshot.chi_bm)
+
+    def show_tab(self, index: int, map_tab: int = 1) -> None:
+        """Tab ``index`` is shown now (the layout's tabs; ``map_tab`` holds the map and the
+        trajectories). Leaving that tab stops their updates; coming back brings them up to
+        date in one message."""
+        hidden = index != map_tab
+        if self._map_tab_hidden and not hidden:
+            with self._held():
+                self._map_tab_hidden = False
+                self._follow_map_tab()
+        self._map_tab_hidden = hidden
 
     # ---- presets, messages --------------------------------------------------------------
     def _reset(self) -> None:

@@ -253,6 +253,7 @@ def main(dash: Dashboard) -> list[Any]:
         into, build = lazy.get(event.new, (None, None))
         if into is not None and build is not None and not into.objects:
             dash._dispatch(lambda: into.objects or into.extend(build()))
+        dash._dispatch(lambda: dash.show_tab(event.new, map_tab=1))
 
     tabs.param.watch(tab, "active")
     dash.tabs = tabs  # type: ignore[attr-defined]

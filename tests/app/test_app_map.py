@@ -166,3 +166,26 @@ def test_the_newest_map_wins_off_the_event_loop(document):
     pool.finish(runner.compute_map)
     assert "N = 25" in view.figure.data.title
     assert not dash.map_loading
+
+
+def test_the_map_tab_follows_only_while_shown(dashboard):
+    """Left for the Live tab, the map's marker and the trajectories wait (no update sent
+    per answer or frame); shown again, they show the settings on screen."""
+    dashboard.tabs.active = 1  # built when first shown
+    mapped = dashboard.map_view.figure.layer_sources("current")[0]
+    (marker,) = dashboard.trajectories.figure.layer_sources("marker")
+    assert list(mapped.data["lambda_m"]) == [dashboard.chain.lambda_m]
+    dashboard.tabs.active = 0
+    before_run = dashboard.trajectories.base
+    shown_t = list(marker.data["t"])
+    dashboard.chain.lambda_m = 1.3
+    dashboard._on_frame(0.5)
+    assert dashboard.current.snapshot.lambda_m == 1.3  # the Live tab shows the new run
+    assert list(mapped.data["lambda_m"]) != [1.3]
+    assert dashboard.trajectories.base is before_run and list(marker.data["t"]) == shown_t
+    dashboard.tabs.active = 1
+    assert list(mapped.data["lambda_m"]) == [1.3]
+    assert dashboard.trajectories.base is not before_run
+    assert list(marker.data["t"])[:1] == [dashboard.chain_view.time]
+    dashboard._on_frame(0.25)  # shown: the marker follows the player again
+    assert list(marker.data["t"])[:1] == [0.25]
