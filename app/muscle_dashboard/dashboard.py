@@ -235,23 +235,26 @@ class Dashboard:
     def figures_built(self) -> bool:
         return self._chain_view is not None
 
-    def _figures(self) -> tuple[FigureView, FigureView, ChainView]:
-        if self._chain_view is None:
-            self._build_figures()
-        assert self._force_length and self._spectrum and self._chain_view
-        return self._force_length, self._spectrum, self._chain_view
-
     @property
     def force_length(self) -> FigureView:
-        return self._figures()[0]
+        if self._force_length is None:
+            self._build_figures()
+        assert self._force_length is not None
+        return self._force_length
 
     @property
     def spectrum(self) -> FigureView:
-        return self._figures()[1]
+        if self._spectrum is None:
+            self._build_figures()
+        assert self._spectrum is not None
+        return self._spectrum
 
     @property
     def chain_view(self) -> ChainView:
-        return self._figures()[2]
+        if self._chain_view is None:
+            self._build_figures()
+        assert self._chain_view is not None
+        return self._chain_view
 
     # ---- views built on first use -----------------------------------------------------
     @property
