@@ -10,9 +10,7 @@ answer the newest request. The views (:mod:`.views`) are separate objects; where
 go is :mod:`.layout`'s business. Only what is on screen is built: the stability map and
 the trajectories when their tab is first opened, the paper figures and the downloads
 when theirs is, the protocol runs (:mod:`.protocols_view`) when theirs is, the other
-settings when their button is pressed. Served, even the Live tab's three figures wait for
-the event loop's next tick after the page (``defer_figures``), so that a page's build does
-not hold the loop in one piece while a class is arriving.
+settings when their button is pressed.
 The stability map depends on neither lambda_M nor chi_BM: it is recomputed (as its own
 newest-wins job) only when another of its settings changes, and a click on it sets both.
 """
