@@ -55,6 +55,7 @@ __all__ = [
     "installed",
     "overridden_defaults",
     "query_properties_with_values",
+    "uninstall",
 ]
 
 log = logging.getLogger("muscle_dashboard")

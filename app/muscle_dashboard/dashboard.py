@@ -497,7 +497,7 @@ class Dashboard:
         if self._map is not None:
             self._map.mark(out.snapshot.lambda_m, out.snapshot.chi_bm)
 
-    def show_tab(self, index: int, map_tab: int = 1) -> None:
+    def show_tab(self, index: int, map_tab: int = layout.MAP_TAB) -> None:
         """Tab ``index`` is shown now (the layout's tabs; ``map_tab`` holds the map and the
         trajectories). Leaving that tab stops their updates; coming back brings them up to
         date in one message."""

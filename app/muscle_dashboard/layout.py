@@ -69,6 +69,8 @@ SIDE_TITLE_CHARS = 38
 #: the stage fills the window below the page's header, the tabs and the top row
 STAGE_HEIGHT = "calc(100vh - 135px)"
 MIN_STAGE_HEIGHT = 560
+#: the tab of (e) the map and (f) the trajectories
+MAP_TAB = 1
 MIN_PLOT_HEIGHT = 160
 NO_WRAP = {"white-space": "nowrap", "overflow": "hidden", "text-overflow": "ellipsis"}
 #: text sizes of the plots (12 pt = 16 px) and the factor on their line widths
@@ -244,7 +246,7 @@ def main(dash: Dashboard) -> list[Any]:
         sizing_mode="stretch_width",
     )
     lazy = {
-        1: (more, lambda: [_more(dash)]),
+        MAP_TAB: (more, lambda: [_more(dash)]),
         2: (paper, lambda: _paper(dash)),
         3: (protocols, lambda: [dash.protocols.panel()]),
     }
@@ -253,7 +255,7 @@ def main(dash: Dashboard) -> list[Any]:
         into, build = lazy.get(event.new, (None, None))
         if into is not None and build is not None and not into.objects:
             dash._dispatch(lambda: into.objects or into.extend(build()))
-        dash._dispatch(lambda: dash.show_tab(event.new, map_tab=1))
+        dash._dispatch(lambda: dash.show_tab(event.new, map_tab=MAP_TAB))
 
     tabs.param.watch(tab, "active")
     dash.tabs = tabs  # type: ignore[attr-defined]
