@@ -68,7 +68,10 @@ class Dashboard:
 
     ``defer_first``: compute settings that are not cached yet on the executor, after the
     page is drawn (default: when served and an executor is set); False computes them
-    before drawing, as the in-process tests do.
+    before drawing, as the in-process tests do. ``defer_figures`` (default: when served):
+    the three live figures are built when first asked for, which the layout does on the
+    event loop's next tick after the page (``build_live``): a page's build holds the loop
+    in two shorter steps, and other sessions' updates run between them.
     """
 
     def __init__(
@@ -79,6 +82,7 @@ class Dashboard:
         location: Any = None,
         executor: Executor | object | None = _DEFAULT,
         defer_first: bool | None = None,
+        defer_figures: bool | None = None,
     ) -> None:
         self.muscle = muscle if muscle is not None else Muscle()
         self.chain = chain if chain is not None else Chain(self.muscle)
@@ -147,21 +151,16 @@ class Dashboard:
         )
         self.presets = Presets(self.apply_preset)
         assert first.force_length and first.spectrum and first.result
-        self.force_length = FigureView(
-            first.force_length, text.FORCE_LENGTH, layout.HEADERS["force_length"]
-        )
-        self.spectrum = FigureView(
-            first.spectrum,
-            text.SPECTRUM,
-            layout.HEADERS["spectrum"],
-            title_chars=layout.SIDE_TITLE_CHARS,
-            sizing_mode=None,
-            width=layout.SPECTRUM_WIDTH,
-        )
-        self.chain_view = ChainView(
-            first.result, layout.HEADERS["chain"], text.CHAIN, split_at=_split_at(first)
-        )
-        self.chain_view.on_frame.append(self._on_frame)
+        # the three live figures: built at once, or (served) on the tick after the page
+        # (layout.main: build_live), so that the page's build is two shorter steps
+        self._force_length: FigureView | None = None
+        self._spectrum: FigureView | None = None
+        self._chain_view: ChainView | None = None
+        self.defer_figures = served if defer_figures is None else defer_figures
+        #: set by the layout when the figures wait: puts them on the page
+        self.build_live: Callable[[], None] | None = None
+        if not self.defer_figures:
+            self._build_figures()
         self.status = StatusView(
             COMPUTING if self._first_pending else status_html(first),
             layout.HEADERS["status"],
@@ -206,7 +205,54 @@ class Dashboard:
 
     def release(self, *_: Any) -> None:
         """An ended session: nothing process-wide refers to this dashboard any more."""
-        self.chain_view.on_frame.clear()
+        if self._chain_view is not None:
+            self._chain_view.on_frame.clear()
+
+    # ---- the live figures ---------------------------------------------------------------
+    def _build_figures(self) -> None:
+        """(a) force-length, (b) the spectrum and (c) the chain, of what is shown."""
+        out = self.current
+        assert out.force_length and out.spectrum and out.result
+        self._force_length = FigureView(
+            out.force_length, text.FORCE_LENGTH, layout.HEADERS["force_length"]
+        )
+        self._spectrum = FigureView(
+            out.spectrum,
+            text.SPECTRUM,
+            layout.HEADERS["spectrum"],
+            title_chars=layout.SIDE_TITLE_CHARS,
+            sizing_mode=None,
+            width=layout.SPECTRUM_WIDTH,
+        )
+        self._chain_view = ChainView(
+            out.result, layout.HEADERS["chain"], text.CHAIN, split_at=_split_at(out)
+        )
+        self._chain_view.on_frame.append(self._on_frame)
+
+    @property
+    def figures_built(self) -> bool:
+        return self._chain_view is not None
+
+    @property
+    def force_length(self) -> FigureView:
+        if self._force_length is None:
+            self._build_figures()
+        assert self._force_length is not None
+        return self._force_length
+
+    @property
+    def spectrum(self) -> FigureView:
+        if self._spectrum is None:
+            self._build_figures()
+        assert self._spectrum is not None
+        return self._spectrum
+
+    @property
+    def chain_view(self) -> ChainView:
+        if self._chain_view is None:
+            self._build_figures()
+        assert self._chain_view is not None
+        return self._chain_view
 
     # ---- views built on first use -----------------------------------------------------
     @property

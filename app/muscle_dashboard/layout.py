@@ -19,6 +19,7 @@ in one Panel pane, and headings are part of their view's layout.
 
 from __future__ import annotations
 
+from contextlib import nullcontext
 from typing import TYPE_CHECKING, Any
 
 import panel as pn
@@ -31,6 +32,7 @@ from bokeh.models import (
     Div,
     Legend,
     Row,
+    Spacer,
     Span,
 )
 from bokeh.models import Line as BkLine
@@ -172,27 +174,51 @@ def _view(name: str, dash_view: Any, **params: Any) -> Column:
     return figure.block(*extra, **{"sizing_mode": "stretch_both", **params})
 
 
-def live(dash: Dashboard) -> Column:
+def live(dash: Dashboard, *, figures: bool = True) -> Column:
     """The first tab. On top, messages, the busy indicator and the presentation button;
     then the stage, which fills the window: (a) force-length beside (b) the spectrum, (c)
     the chain with its player beside (d) the status; the explanations under the stage.
     In presentation mode (the button, or the P key; Esc leaves it) the sidebar, the
-    status and the explanations are hidden and the three views take the window."""
+    status and the explanations are hidden and the three views take the window.
+    ``figures=False``: the stage holds the status only (the figures follow, main())."""
+    status, explanations, present = _live_parts(dash)
+    if figures:
+        spectrum = _view(
+            "spectrum", dash.spectrum, width=SIDE_WIDTH, sizing_mode="stretch_height",
+            styles=SIDE_STYLE,
+        )  # fmt: skip
+        rows = [
+            Row(_view("force_length", dash.force_length), spectrum, sizing_mode="stretch_both"),
+            Row(_view("chain", dash.chain_view), status, sizing_mode="stretch_both"),
+        ]
+    else:
+        rows = [Row(Spacer(sizing_mode="stretch_both"), status, sizing_mode="stretch_both")]
+    stage = Column(
+        *rows,
+        sizing_mode="stretch_width",
+        css_classes=["stage"],
+        styles={"height": STAGE_HEIGHT, "min-height": f"{MIN_STAGE_HEIGHT}px"},
+    )
+    return Column(
+        present,
+        Row(dash.messages.models(), dash.spinner, sizing_mode="stretch_width"),
+        stage,
+        explanations,
+        sizing_mode="stretch_width",
+    )
+
+
+def _live_parts(dash: Dashboard) -> tuple[Any, Row, Button]:
+    """The status, the explanations and the presentation button (made once: the page
+    with its figures reuses those of the page without)."""
+    parts = getattr(dash, "_live_parts", None)
+    if parts is not None:
+        return parts
     status = dash.status.models()
     status.update(
         width=SIDE_WIDTH,
         sizing_mode="stretch_height",
         styles={**status.styles, "overflow-y": "auto", **SIDE_STYLE},
-    )
-    spectrum = _view(
-        "spectrum", dash.spectrum, width=SIDE_WIDTH, sizing_mode="stretch_height", styles=SIDE_STYLE
-    )
-    stage = Column(
-        Row(_view("force_length", dash.force_length), spectrum, sizing_mode="stretch_both"),
-        Row(_view("chain", dash.chain_view), status, sizing_mode="stretch_both"),
-        sizing_mode="stretch_width",
-        css_classes=["stage"],
-        styles={"height": STAGE_HEIGHT, "min-height": f"{MIN_STAGE_HEIGHT}px"},
     )
     explanations = Row(
         *(
@@ -222,18 +248,27 @@ def live(dash: Dashboard) -> Column:
         args={"button": present, "hide": [status, explanations], "label": PRESENT_LABEL},
         code=_PRESENT,
     )
-    return Column(
-        present,
-        Row(dash.messages.models(), dash.spinner, sizing_mode="stretch_width"),
-        stage,
-        explanations,
-        sizing_mode="stretch_width",
-    )
+    dash._live_parts = (status, explanations, present)  # type: ignore[attr-defined]
+    return dash._live_parts  # type: ignore[attr-defined]
 
 
 def main(dash: Dashboard) -> list[Any]:
-    live_pane = pn.pane.Bokeh(live(dash), sizing_mode="stretch_width", loading=dash.loading)
+    # served, the figures are built on the next tick (Dashboard.defer_figures): the page
+    # first holds the status alone, and main.py schedules build_live right after
+    waiting = dash.defer_figures and not dash.figures_built
+    live_pane = pn.pane.Bokeh(
+        live(dash, figures=not waiting), sizing_mode="stretch_width", loading=dash.loading
+    )
     dash.panes = [live_pane]
+    if waiting:
+
+        def build_live() -> None:
+            dash.build_live = None
+            doc = pn.state.curdoc
+            with doc.models.freeze() if doc is not None else nullcontext(), dash._held():
+                live_pane.object = live(dash)  # Panel's way to replace a Bokeh pane's model
+
+        dash.build_live = build_live
     more = pn.Column(sizing_mode="stretch_width")
     paper = pn.Column(sizing_mode="stretch_width")
     protocols = pn.Column(sizing_mode="stretch_width")
