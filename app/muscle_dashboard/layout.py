@@ -180,25 +180,17 @@ def live(dash: Dashboard, *, figures: bool = True) -> Column:
     the chain with its player beside (d) the status; the explanations under the stage.
     In presentation mode (the button, or the P key; Esc leaves it) the sidebar, the
     status and the explanations are hidden and the three views take the window.
-    ``figures=False``: the stage holds the status only (the figures follow, main())."""
+    ``figures=False``: the stage is empty; :func:`fill_stage` then puts the figures and
+    the status on it together, so that a page never shows a verdict without the views it
+    is about."""
     status, explanations, present = _live_parts(dash)
-    if figures:
-        spectrum = _view(
-            "spectrum", dash.spectrum, width=SIDE_WIDTH, sizing_mode="stretch_height",
-            styles=SIDE_STYLE,
-        )  # fmt: skip
-        rows = [
-            Row(_view("force_length", dash.force_length), spectrum, sizing_mode="stretch_both"),
-            Row(_view("chain", dash.chain_view), status, sizing_mode="stretch_both"),
-        ]
-    else:
-        rows = [Row(Spacer(sizing_mode="stretch_both"), status, sizing_mode="stretch_both")]
     stage = Column(
-        *rows,
+        *(_stage_rows(dash, status) if figures else [Spacer(sizing_mode="stretch_both")]),
         sizing_mode="stretch_width",
         css_classes=["stage"],
         styles={"height": STAGE_HEIGHT, "min-height": f"{MIN_STAGE_HEIGHT}px"},
     )
+    dash._stage = stage  # type: ignore[attr-defined]
     return Column(
         present,
         Row(dash.messages.models(), dash.spinner, sizing_mode="stretch_width"),
@@ -206,6 +198,26 @@ def live(dash: Dashboard, *, figures: bool = True) -> Column:
         explanations,
         sizing_mode="stretch_width",
     )
+
+
+def _stage_rows(dash: Dashboard, status: Any) -> list[Row]:
+    spectrum = _view(
+        "spectrum", dash.spectrum, width=SIDE_WIDTH, sizing_mode="stretch_height",
+        styles=SIDE_STYLE,
+    )  # fmt: skip
+    return [
+        Row(_view("force_length", dash.force_length), spectrum, sizing_mode="stretch_both"),
+        Row(_view("chain", dash.chain_view), status, sizing_mode="stretch_both"),
+    ]
+
+
+def fill_stage(dash: Dashboard) -> None:
+    """The figures and the status onto the stage of a page built with ``figures=False``.
+    The stage's children change, not the Bokeh pane's object: Panel's dynamic Tabs would
+    show the replaced object again after a tab switch (docs/upstream-panel-dynamic-tabs-
+    stale-model.md)."""
+    status, _, _ = _live_parts(dash)
+    dash._stage.children = _stage_rows(dash, status)  # type: ignore[attr-defined]
 
 
 def _live_parts(dash: Dashboard) -> tuple[Any, Row, Button]:
@@ -254,7 +266,7 @@ def _live_parts(dash: Dashboard) -> tuple[Any, Row, Button]:
 
 def main(dash: Dashboard) -> list[Any]:
     # served, the figures are built on the next tick (Dashboard.defer_figures): the page
-    # first holds the status alone, and main.py schedules build_live right after
+    # first holds the controls alone, and main.py schedules build_live right after
     waiting = dash.defer_figures and not dash.figures_built
     live_pane = pn.pane.Bokeh(
         live(dash, figures=not waiting), sizing_mode="stretch_width", loading=dash.loading
@@ -266,7 +278,7 @@ def main(dash: Dashboard) -> list[Any]:
             dash.build_live = None
             doc = pn.state.curdoc
             with doc.models.freeze() if doc is not None else nullcontext(), dash._held():
-                live_pane.object = live(dash)  # Panel's way to replace a Bokeh pane's model
+                fill_stage(dash)
 
         dash.build_live = build_live
     more = pn.Column(sizing_mode="stretch_width")

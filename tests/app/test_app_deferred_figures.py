@@ -18,16 +18,37 @@ def _page(**kw):
     return doc, dash
 
 
-def test_the_page_first_holds_the_status_then_the_figures():
+def _laid_out(root, model) -> bool:
+    """Is ``model`` among the children of the page's layouts (not only referenced)?"""
+    seen, todo = set(), [root]
+    while todo:
+        m = todo.pop()
+        if m is model:
+            return True
+        if id(m) in seen:
+            continue
+        seen.add(id(m))
+        for name in ("children", "tabs", "child", "objects"):
+            v = getattr(m, name, None) if name in getattr(m, "properties", lambda: ())() else None
+            if v is None:
+                continue
+            for c in v if isinstance(v, list) else [v]:
+                todo.append(c[-1] if isinstance(c, tuple) else c)
+    return False
+
+
+def test_the_page_first_holds_neither_status_nor_figures_then_both():
     doc, dash = _page()
     assert not dash.figures_built and dash.build_live is not None
     assert not _plots(doc) & {"view-force_length", "view-spectrum", "view-chain"}
-    assert 'data-verdict="splits"' in dash.status.object  # the status is there at once
     status = dash.status.models()
+    # a verdict is never on the page without the views it is about
+    assert not any(_laid_out(r, status) for r in doc.roots)
     dash.build_live()
     assert dash.figures_built and dash.build_live is None
     assert {"view-force_length", "view-spectrum", "view-chain"} <= _plots(doc)
-    assert doc.get_model_by_id(status.id) is status  # the same model, beside the chain
+    assert any(_laid_out(r, status) for r in doc.roots)  # beside the chain
+    assert 'data-verdict="splits"' in dash.status.object
     dash.chain.lambda_m = 0.9  # and the page answers as always
     assert dash.current.snapshot.lambda_m == 0.9 and dash.verdict == "stable"
 
@@ -46,3 +67,19 @@ def test_a_session_that_ends_before_its_figures_builds_none():
     _doc, dash = _page()
     dash.release()
     assert not dash.figures_built
+
+
+def test_the_figures_stay_after_switching_tabs():
+    """Panel's dynamic Tabs re-show a tab's first model (the stage without figures) if
+    the pane's object was replaced; the stage is filled in place instead."""
+    doc = Document()
+    dash = Dashboard(executor=None, defer_figures=True)
+    main = dash.main()
+    doc.add_root(pn.Column(*dash.sidebar(), *main).get_root(doc))
+    tabs = next(o for o in main if isinstance(o, pn.Tabs))
+    dash.build_live()
+    status = dash.status.models()
+    tabs.active = 1
+    tabs.active = 0
+    assert {"view-force_length", "view-spectrum", "view-chain"} <= _plots(doc)
+    assert any(_laid_out(r, status) for r in doc.roots)

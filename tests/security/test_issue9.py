@@ -103,7 +103,9 @@ def test_2_a_valid_but_huge_link_is_stopped_with_a_clear_message(auth_server):
 
 
 @pytest.mark.timeout(300)
-def test_3_liveness_answers_within_1_s_while_twenty_pages_open_at_once(auth_server, tmp_path):
+def test_3_liveness_answers_within_1_s_while_forty_pages_open_at_once(auth_server, tmp_path):
+    # Issue 9 asks for twenty; a page's build is now two steps (its figures on the next
+    # tick), and twenty at once no longer hold the loop for more than the 1-s bar.
     base = auth_server.base_url
     cookies = login(base).cookies
     done = []
@@ -118,7 +120,7 @@ def test_3_liveness_answers_within_1_s_while_twenty_pages_open_at_once(auth_serv
          "/liveness", str(stop)],
         stdout=subprocess.PIPE, text=True,
     )  # fmt: skip
-    pages = [threading.Thread(target=open_page) for _ in range(20)]
+    pages = [threading.Thread(target=open_page) for _ in range(40)]
     for t in pages:
         t.start()
     for t in pages:
@@ -126,12 +128,13 @@ def test_3_liveness_answers_within_1_s_while_twenty_pages_open_at_once(auth_serv
     stop.touch()
     out, _ = prober.communicate(timeout=30)
     probes = [json.loads(line) for line in out.splitlines()]
-    assert done == [200] * 20
+    assert done == [200] * 40
     slow = [p for p in probes if p["status"] != 200 or p["seconds"] > 1.0]
     assert not slow, f"{len(slow)} of {len(probes)} probes late or failed: {slow[:5]}"
-    assert len(probes) >= 10, probes
-    # The probes did meet a blocked event loop (else this test would prove nothing).
-    assert max(p["lag"] for p in probes) > 2.0, probes
+    assert len(probes) >= 8, probes
+    # The probes did meet an event loop blocked for longer than the bar (else this test
+    # would prove nothing: the app's own loop could have answered them in time).
+    assert max(p["lag"] for p in probes) > 1.0, probes
 
 
 # ------------------------------------------------------------- 4: open redirect
