@@ -23,9 +23,11 @@ command that runs it in full.
 from __future__ import annotations
 
 import html
+import logging
 import math
 import threading
 from collections.abc import Callable
+from concurrent.futures.process import BrokenProcessPool
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -59,6 +61,8 @@ from .views import FigureView, Messages, explain
 
 if TYPE_CHECKING:
     from .dashboard import Dashboard
+
+log = logging.getLogger(__name__)
 
 __all__ = [
     "RUN_LABELS",
@@ -255,6 +259,7 @@ class ProtocolsView:
         runs = dash.scheduler.executor
         self.processes = runs if isinstance(runs, ProcessWork) else None
         self._cancel: Callable[[], None] | None = None
+        self._retried: ProtocolRequest | None = None  # last run again after its worker died
         self.current: ProtocolOutcome | None = None
         self.force = FigureView(
             _empty_traces("force_trace", "force", "Whole-muscle force"), text.PROTOCOL_FORCE,
@@ -348,6 +353,14 @@ class ProtocolsView:
         self._show(out)
 
     def _failed(self, exc: BaseException) -> None:
+        req = ProtocolRequest.of(self.settings, self.dash.muscle)
+        if isinstance(exc, BrokenProcessPool) and self._retried != req:
+            # its worker died (killed, out of memory), not these settings' fault: once
+            # more, on new workers (ProcessWork respawns them), as the live runs do
+            self._retried = req
+            log.warning("a protocol run's worker process died; running it once more")
+            self.request()
+            return
         self.busy.visible = False
         self.messages.show([f"protocol run failed: {type(exc).__name__}: {exc}"])
 

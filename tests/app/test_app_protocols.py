@@ -204,3 +204,41 @@ def test_a_run_over_the_budget_stops_and_gives_the_cli_command(dashboard, monkey
     for field in ("segments", "heterogeneity", "titin_stiffness", "perturbation", "seed"):
         assert getattr(exp, field) == getattr(mine, field), field
     assert exp.velocity_jump == mine.velocity_jump
+
+
+class _DyingWorkers:
+    """Stands in for the worker processes: each call's future is finished by the test."""
+
+    def __init__(self):
+        self.calls = []
+
+    def call(self, fn, *args):
+        from concurrent.futures import Future
+
+        self.calls.append((Future(), args))
+        return self.calls[-1][0], lambda: None
+
+
+def test_a_protocol_run_whose_worker_died_runs_once_more(document):
+    from concurrent.futures.process import BrokenProcessPool
+
+    dash = Dashboard(executor=ManualExecutor())
+    pn.Column(*dash.main()).get_root(document)
+    view = _open(dash)
+    workers = view.processes = _DyingWorkers()
+    view.request()
+    # killed under the run (out of memory, say): not the settings' fault, so once more
+    workers.calls[0][0].set_exception(BrokenProcessPool("terminated abruptly"))
+    assert len(workers.calls) == 2 and view.busy.visible
+    assert not view.messages.visible
+    (req,) = workers.calls[1][1]
+    workers.calls[1][0].set_result(pv.compute_protocol(req))
+    assert view.current is not None and view.current.request == req
+    assert not view.busy.visible
+    # settings whose run kills its worker again are reported, once, and not retried
+    _control(view, "titin")._set(1.5)
+    workers.calls[2][0].set_exception(BrokenProcessPool("terminated abruptly"))
+    workers.calls[3][0].set_exception(BrokenProcessPool("terminated abruptly"))
+    assert len(workers.calls) == 4 and not view.busy.visible
+    assert "BrokenProcessPool" in view.messages.object
+    dash.release()
