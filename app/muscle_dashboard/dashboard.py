@@ -221,6 +221,7 @@ class Dashboard:
             text.SPECTRUM,
             layout.HEADERS["spectrum"],
             title_chars=layout.SIDE_TITLE_CHARS,
+            title_lines=layout.SIDE_TITLE_LINES,
             sizing_mode=None,
             width=layout.SPECTRUM_WIDTH,
         )

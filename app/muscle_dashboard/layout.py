@@ -68,6 +68,9 @@ SIDE_WIDTH = 520
 SIDE_STYLE = {"width": "var(--side-width)", "flex": "0 0 var(--side-width)"}
 #: a title line in that column, at 16 px (12 pt) bold, fits 340 px up to this length
 SIDE_TITLE_CHARS = 38
+#: the most lines the spectrum's title has when so broken (4 in 347 of 672 settings: λ_M,
+#: χ_BM, N and kappa_ratio over their ranges); it always has as many (LiveFigure)
+SIDE_TITLE_LINES = 4
 #: the stage fills the window below the page's header, the tabs and the top row
 STAGE_HEIGHT = "calc(100vh - 135px)"
 MIN_STAGE_HEIGHT = 560

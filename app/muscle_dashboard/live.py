@@ -24,6 +24,7 @@ from bokeh.models import Column, Div, GlyphRenderer
 
 from muscle_core.figures import PlotData
 from muscle_core.figures.bokeh import BokehFigure
+from muscle_core.figures.spec import Text, spec_of
 
 __all__ = ["LiveFigure", "heading"]
 
@@ -94,6 +95,35 @@ def wrap_title(title: str, chars: int) -> str:
     return "\n".join(out)
 
 
+#: the right border of a plot with a colour bar (px). BokehJS sizes the border to the bar's
+#: tick labels, which change with the colour range (the chain's frame measured 826 and 835
+#: px wide): each change lays the page out again and paints every plot twice. A border
+#: wider than the widest seen (125 px at 1920 px) keeps the frame.
+COLORBAR_BORDER = 140
+
+#: rows of a layer drawn as text (the force-length notes: the dips' and lambda_M's), at
+#: least. In the served page, BokehJS 3.9's Text glyph failed when the notes' row count
+#: changed ("RangeError: Offset is outside the bounds of the DataView" in
+#: TextView.after_visuals, at chi_BM 0 -> 0.001 -> 0.0002: notes 3 -> 2 -> 3); a layer
+#: padded with empty rows to a fixed length does not (docs/upstream-bokeh-text-rows.md).
+TEXT_ROWS = 4
+
+
+def _pad(cols: dict[str, Any], rows: int) -> dict[str, Any]:
+    """``cols`` with empty rows (NaN positions, empty texts) up to ``rows``."""
+    n = len(next(iter(cols.values())))
+    if n >= rows:
+        return cols
+    out: dict[str, Any] = {}
+    for k, v in cols.items():
+        if isinstance(v, np.ndarray):
+            out[k] = np.concatenate([v, np.full(rows - n, np.nan)])
+        else:  # empty texts; a valid colour or alignment (the first row's) for the rest
+            fill = v[0] if v and k != "text" else {"align": "left", "color": "#000000"}.get(k, "")
+            out[k] = list(v) + [fill] * (rows - n)
+    return out
+
+
 class LiveFigure:
     """One live figure of one session. ``data`` is what is on screen.
 
@@ -102,23 +132,51 @@ class LiveFigure:
     changes makes BokehJS lay out the whole page again (``MarkupView`` re-renders and
     ``LayoutDOMView.invalidate_layout`` recomputes from the root): with the titles in the
     headings, lambda_M typed took 194 against 123 ms and chi_BM 221 against 170 ms end to
-    end (benchmarks/browser.py, medians of 5 and 3 in one run).
+    end (benchmarks/browser.py, medians of 5 and 3 in one run). For the same reason a
+    plot's frame keeps its size: a title never loses lines (it is padded to the most it
+    has had, at least ``title_lines``) and a colour bar's border is fixed
+    (:data:`COLORBAR_BORDER`).
     """
 
     def __init__(
-        self, data: PlotData, header: str | None = None, *, title_chars: int | None = None
+        self,
+        data: PlotData,
+        header: str | None = None,
+        *,
+        title_chars: int | None = None,
+        title_lines: int = 1,
     ) -> None:
         self.header = header
         #: a plot's title does not wrap: in a narrow column its lines are broken after a
         #: comma to at most this many characters (None: as muscle_core wrote them)
         self.title_chars = title_chars
+        self._title_lines = title_lines
+        self._text_rows = {g.source: TEXT_ROWS for g in spec_of(data).glyphs if isinstance(g, Text)}
         self.drawn = BokehFigure(self._titled(data))
+        if self.drawn.mapper is not None:
+            self.drawn.figure.min_border_right = COLORBAR_BORDER
         self.heading = heading(header) if header is not None else None
 
     def _titled(self, data: PlotData) -> PlotData:
-        if self.title_chars is None:
+        """``data`` as drawn: its title broken and padded, its text layers padded."""
+        title = data.title
+        if self.title_chars is not None:
+            title = wrap_title(title, self.title_chars)
+        lines = title.count("\n") + 1
+        self._title_lines = max(self._title_lines, lines)
+        # a title shorter than before keeps its lines (empty ones): the frame keeps its height
+        title += "\n " * (self._title_lines - lines)
+        layers = data.layers
+        if self._text_rows:
+            layers = dict(layers)
+            for name, rows in self._text_rows.items():
+                cols = layers.get(name)
+                if cols:
+                    rows = self._text_rows[name] = max(rows, len(next(iter(cols.values()))))
+                    layers[name] = _pad(cols, rows)
+        if title == data.title and layers is data.layers:
             return data
-        return dataclasses.replace(data, title=wrap_title(data.title, self.title_chars))
+        return dataclasses.replace(data, title=title, layers=layers)
 
     @property
     def data(self) -> PlotData:

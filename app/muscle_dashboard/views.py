@@ -57,9 +57,10 @@ class FigureView:
         header: str | None = None,
         *,
         title_chars: int | None = None,
+        title_lines: int = 1,
         **params: Any,
     ):
-        self.figure = LiveFigure(initial, header, title_chars=title_chars)
+        self.figure = LiveFigure(initial, header, title_chars=title_chars, title_lines=title_lines)
         self.text = text
         self._params = params
 

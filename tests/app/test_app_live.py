@@ -202,3 +202,38 @@ def test_a_title_in_a_narrow_column_is_broken_after_commas():
     assert all(len(line) <= 31 for line in fig.figure.title.text.split("\n")[:-1])
     fig.show(figures.force_length_data(Muscle(chi_bm=0.002), 1.15))
     assert "\n" in fig.figure.title.text and "χ_BM = 0.002" in fig.figure.title.text
+
+
+def test_a_live_figure_keeps_its_text_rows_its_title_lines_and_its_colour_bar_border():
+    """BokehJS lays the page out again when a frame changes size, and its Text glyph failed
+    when a layer's row count changed (LiveFigure): the drawn figure keeps both."""
+    from muscle_dashboard.live import COLORBAR_BORDER, TEXT_ROWS
+
+    fig = LiveFigure(figures.force_length_data(Muscle(), 1.15), "(a)")
+    notes = fig.drawn.sources["notes"].data
+    assert len(notes["text"]) == len(notes["x"]) == TEXT_ROWS
+    for chi in (0.001, 0.0002, 0.0):
+        want = figures.force_length_data(Muscle(chi_bm=chi), 1.15).layers["notes"]
+        fig.show(figures.force_length_data(Muscle(chi_bm=chi), 1.15))
+        notes = fig.drawn.sources["notes"].data
+        assert all(len(v) == TEXT_ROWS for v in notes.values())
+        # the notes muscle_core writes, then rows that draw nothing
+        k = len(want["text"])
+        assert list(notes["text"][:k]) == want["text"] and set(notes["text"][k:]) <= {""}
+        np.testing.assert_array_equal(notes["x"][:k], want["x"])
+        assert np.isnan(notes["x"][k:]).all()
+
+    from muscle_core.stability import report
+
+    def spectrum_of(chi):
+        chain = Chain(Muscle(chi_bm=chi))
+        return figures.spectrum_data(chain, report(chain))
+
+    side = LiveFigure(spectrum_of(0.0), "(b)", title_chars=38, title_lines=4)
+    for chi in (0.0, 0.0002, 1.0):
+        side.show(spectrum_of(chi))
+        assert side.figure.title.text.count("\n") == 3  # 4 lines, whichever the title
+        assert spectrum_of(chi).title.split(", ")[0] in side.figure.title.text
+    assert side.figure.min_border_right != COLORBAR_BORDER  # no colour bar
+    chain = LiveFigure(figures.chain_frame(simulate(Chain(Muscle())), 0), "(c)")
+    assert chain.figure.min_border_right == COLORBAR_BORDER

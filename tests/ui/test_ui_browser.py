@@ -253,3 +253,37 @@ def test_the_protocols_tab_runs_and_shows_its_measures(page, server):
     page.locator(".ctl-segments input.bk-input").last.press("Enter")
     expect(page.locator(".protocol-measures").first).to_contain_text("N = 12", timeout=60_000)
     assert page.console_errors == []
+
+
+# Each live plot's frame, [inner width, inner height], by its view class.
+FRAMES = (
+    "() => {"
+    + _MODELS
+    + """
+  const out = {};
+  for (const m of models) {
+    const c = (m.css_classes || []).find((c) => c.startsWith('view-'));
+    if (c && m.inner_width !== undefined) out[c] = [m.inner_width, m.inner_height];
+  }
+  return out;
+}"""
+)
+
+
+def test_the_plots_keep_their_frames_when_the_settings_change(page, server):
+    """A frame that changes size makes BokehJS lay the page out again and paint every plot
+    a second time (the spectrum's title gaining a line, the chain's colour-bar labels
+    changing width, as when chi_BM went 0.001 -> 0.0002 -> 0)."""
+    open_page(page, server)
+    wait_verdict(page, "splits")
+    page.wait_for_function(f"() => Object.keys(({FRAMES})()).length >= 3")
+    first = page.evaluate(FRAMES)
+    for value in (0.001, 0.0002, 0.0, 0.0012):
+        type_into(page, "chi_bm", value)
+        page.wait_for_function(
+            f"() => location.search.includes('chi_bm={value:g}&') "
+            f"|| location.search.includes('chi_bm={value}&')"
+        )
+        page.wait_for_timeout(300)  # a relayout follows the paint
+        assert page.evaluate(FRAMES) == first, value
+    assert page.console_errors == []
