@@ -157,11 +157,14 @@ class FramePlayer:
             width=140,
             css_classes=["speed"],
         )
+        # always on the page, disabled for a run that does not split: a button that
+        # appears or goes makes BokehJS lay out the whole page again and paint every plot
+        # a second time (chi_BM typed, splits <-> stable)
         self.slow = Button(
             label="Slow-motion split",
             width=170,
             tags=[0, 100.0],
-            visible=False,
+            disabled=True,
             css_classes=["player-slow"],
         )
         self.readout = readout
@@ -217,11 +220,11 @@ class FramePlayer:
         muscle time the run splits, s), the slow-motion button starts a little before it."""
         self.slider.tags = [frame_ms(times, self.speed_factor)]
         if split_at is None:
-            self.slow.visible = False
+            self.slow.disabled = True
             return
         start = int(np.searchsorted(times, split_at - SLOW_LEAD_S))
         self.slow.update(
-            tags=[min(start, len(times) - 1), frame_ms(times, SPEEDS[SLOW_MOTION])], visible=True
+            tags=[min(start, len(times) - 1), frame_ms(times, SPEEDS[SLOW_MOTION])], disabled=False
         )
 
     @property
