@@ -234,26 +234,24 @@ class Dashboard:
     def figures_built(self) -> bool:
         return self._chain_view is not None
 
+    def _figures(self) -> tuple[FigureView, FigureView, ChainView]:
+        """The three live figures, built now if they wait (served: until the next tick)."""
+        if self._chain_view is None:
+            self._build_figures()
+        assert self._force_length and self._spectrum and self._chain_view
+        return self._force_length, self._spectrum, self._chain_view
+
     @property
     def force_length(self) -> FigureView:
-        if self._force_length is None:
-            self._build_figures()
-        assert self._force_length is not None
-        return self._force_length
+        return self._figures()[0]
 
     @property
     def spectrum(self) -> FigureView:
-        if self._spectrum is None:
-            self._build_figures()
-        assert self._spectrum is not None
-        return self._spectrum
+        return self._figures()[1]
 
     @property
     def chain_view(self) -> ChainView:
-        if self._chain_view is None:
-            self._build_figures()
-        assert self._chain_view is not None
-        return self._chain_view
+        return self._figures()[2]
 
     # ---- views built on first use -----------------------------------------------------
     @property
