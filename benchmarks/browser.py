@@ -191,6 +191,8 @@ class Server:
         self.cwd = target.root
         self.log_path = log_dir / f"server-{target.name}.log"
         self.proc: subprocess.Popen[bytes] | None = None
+        #: the uncaught errors of every page opened against this server
+        self.page_errors: list[str] = []
 
     @property
     def url(self) -> str:
@@ -279,6 +281,7 @@ class Page:
         self.page = await self.context.new_page()
         self.page.set_default_timeout(600_000)
         self.page.on("requestfailed", lambda r: self.failed.append(r.url))
+        self.page.on("pageerror", lambda e: self.server.page_errors.append(str(e)[:200]))
         started = time.perf_counter()
         await self.page.goto(self.server.url + query, wait_until="commit")
         return started
@@ -741,6 +744,7 @@ async def run_target(target: Target, args: argparse.Namespace, log_dir: Path) ->
                     result.setdefault("scenario_wall_s", {})[name] = time.perf_counter() - t
             finally:
                 await browser.close()
+        result["page_errors"] = server.page_errors
     return result
 
 
@@ -826,6 +830,10 @@ def summarise(res: dict[str, Any]) -> list[list[str]]:
                      "asked for resources elsewhere than the server"])  # fmt: skip
     for name, error in res.get("failed", {}).items():
         rows.append([f"{name}: failed", "-", "", error[:100]])
+    if "page_errors" in res:  # uncaught errors in the pages (BokehJS's, the app's)
+        errors = res["page_errors"]
+        rows.append(["uncaught page errors", str(len(errors)), "none: " + ("met" if not errors
+                     else "NOT met"), "; ".join(sorted(set(errors)))[:100]])  # fmt: skip
     return rows
 
 
