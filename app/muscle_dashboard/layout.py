@@ -177,7 +177,7 @@ def _view(name: str, dash_view: Any, **params: Any) -> Column:
     return figure.block(*extra, **{"sizing_mode": "stretch_both", **params})
 
 
-def live(dash: Dashboard, *, figures: bool = True) -> Column:
+def live(dash: Dashboard, *, figures: bool = True) -> tuple[Column, Column, Any]:
     """The first tab. On top, messages, the busy indicator and the presentation button;
     then the stage, which fills the window: (a) force-length beside (b) the spectrum, (c)
     the chain with its player beside (d) the status; the explanations under the stage.
@@ -185,7 +185,7 @@ def live(dash: Dashboard, *, figures: bool = True) -> Column:
     status and the explanations are hidden and the three views take the window.
     ``figures=False``: the stage is empty; :func:`fill_stage` then puts the figures and
     the status on it together, so that a page never shows a verdict without the views it
-    is about."""
+    is about. Returns the tab, its stage and the status."""
     status, explanations, present = _live_parts(dash)
     stage = Column(
         *(_stage_rows(dash, status) if figures else [Spacer(sizing_mode="stretch_both")]),
@@ -193,14 +193,14 @@ def live(dash: Dashboard, *, figures: bool = True) -> Column:
         css_classes=["stage"],
         styles={"height": STAGE_HEIGHT, "min-height": f"{MIN_STAGE_HEIGHT}px"},
     )
-    dash._stage = stage  # type: ignore[attr-defined]
-    return Column(
+    tab = Column(
         present,
         Row(dash.messages.models(), dash.spinner, sizing_mode="stretch_width"),
         stage,
         explanations,
         sizing_mode="stretch_width",
     )
+    return tab, stage, status
 
 
 def _stage_rows(dash: Dashboard, status: Any) -> list[Row]:
@@ -214,21 +214,16 @@ def _stage_rows(dash: Dashboard, status: Any) -> list[Row]:
     ]
 
 
-def fill_stage(dash: Dashboard) -> None:
+def fill_stage(dash: Dashboard, stage: Column, status: Any) -> None:
     """The figures and the status onto the stage of a page built with ``figures=False``.
     The stage's children change, not the Bokeh pane's object: Panel's dynamic Tabs would
     show the replaced object again after a tab switch (docs/upstream-panel-dynamic-tabs-
     stale-model.md)."""
-    status, _, _ = _live_parts(dash)
-    dash._stage.children = _stage_rows(dash, status)  # type: ignore[attr-defined]
+    stage.children = _stage_rows(dash, status)
 
 
 def _live_parts(dash: Dashboard) -> tuple[Any, Row, Button]:
-    """The status, the explanations and the presentation button (made once: the page
-    with its figures reuses those of the page without)."""
-    parts = getattr(dash, "_live_parts", None)
-    if parts is not None:
-        return parts
+    """The status, the explanations and the presentation button."""
     status = dash.status.models()
     status.update(
         width=SIDE_WIDTH,
@@ -263,17 +258,15 @@ def _live_parts(dash: Dashboard) -> tuple[Any, Row, Button]:
         args={"button": present, "hide": [status, explanations], "label": PRESENT_LABEL},
         code=_PRESENT,
     )
-    dash._live_parts = (status, explanations, present)  # type: ignore[attr-defined]
-    return dash._live_parts  # type: ignore[attr-defined]
+    return status, explanations, present
 
 
 def main(dash: Dashboard) -> list[Any]:
     # served, the figures are built on the next tick (Dashboard.defer_figures): the page
     # first holds the controls alone, and main.py schedules build_live right after
     waiting = dash.defer_figures and not dash.figures_built
-    live_pane = pn.pane.Bokeh(
-        live(dash, figures=not waiting), sizing_mode="stretch_width", loading=dash.loading
-    )
+    tab, stage, status = live(dash, figures=not waiting)
+    live_pane = pn.pane.Bokeh(tab, sizing_mode="stretch_width", loading=dash.loading)
     dash.panes = [live_pane]
     if waiting:
 
@@ -281,7 +274,7 @@ def main(dash: Dashboard) -> list[Any]:
             dash.build_live = None
             doc = pn.state.curdoc
             with doc.models.freeze() if doc is not None else nullcontext(), dash._held():
-                fill_stage(dash)
+                fill_stage(dash, stage, status)
 
         dash.build_live = build_live
     more = pn.Column(sizing_mode="stretch_width")

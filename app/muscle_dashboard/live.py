@@ -152,6 +152,7 @@ class LiveFigure:
         self.title_chars = title_chars
         self._title_lines = title_lines
         self._text_rows = {g.source: TEXT_ROWS for g in spec_of(data).glyphs if isinstance(g, Text)}
+        self._data = data
         self.drawn = BokehFigure(self._titled(data))
         if self.drawn.mapper is not None:
             self.drawn.figure.min_border_right = COLORBAR_BORDER
@@ -180,7 +181,9 @@ class LiveFigure:
 
     @property
     def data(self) -> PlotData:
-        return self.drawn.data
+        """What is on screen, as muscle_core made it (the drawing's padding left out:
+        downloads and views read this)."""
+        return self._data
 
     @property
     def figure(self) -> Any:
@@ -194,6 +197,7 @@ class LiveFigure:
 
     def show(self, data: PlotData) -> None:
         """Put ``data`` (same kind and layers) on screen; unchanged columns are not sent."""
+        self._data = data
         shown = self.drawn.data
         # muscle_core's columns, ranges and ticks are of the types the models declare:
         # Bokeh's check of each value set (a third of an update's Python time) is skipped

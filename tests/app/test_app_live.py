@@ -222,6 +222,8 @@ def test_a_live_figure_keeps_its_text_rows_its_title_lines_and_its_colour_bar_bo
         assert list(notes["text"][:k]) == want["text"] and set(notes["text"][k:]) <= {""}
         np.testing.assert_array_equal(notes["x"][:k], want["x"])
         assert np.isnan(notes["x"][k:]).all()
+        # what the views and the downloads read is muscle_core's, without the padding
+        assert fig.data.layers["notes"]["text"] == want["text"]
 
     from muscle_core.stability import report
 
