@@ -319,3 +319,31 @@ def test_screening_a_large_run_finds_the_same_window(monkeypatch):
         assert (screened.t_start, screened.t_stop, screened.rate) == (
             full.t_start, full.t_stop, full.rate
         )  # fmt: skip
+
+
+@pytest.mark.parametrize("lam, segments", [(0.533, 200), (0.874, 200), (1.15, 200), (1.493, 200),
+                                           (1.64, 200), (1.2, 17)])  # fmt: skip
+def test_the_fit_reads_only_resolved_frames_and_finds_the_full_passs_window(
+    monkeypatch, lam, segments
+):
+    """growth_fit evaluates the nonlinearity on resolved frames only (a stable run's spread
+    often reaches its floor within a few dozen frames); the window, rate and worst
+    nonlinearity are those of the definition, every frame evaluated."""
+    import muscle_core.measurement as measurement
+
+    r = simulate(Chain(lambda_m=lam, segments=segments, seed=3))
+    asked: list[int] = []
+    real = measurement.nonlinearity
+
+    def counting(result, frames=None, **kw):
+        asked.append(result.t.size if frames is None else np.unique(frames).size)
+        return real(result, frames, **kw)
+
+    monkeypatch.setattr(measurement, "nonlinearity", counting)
+    fast = growth_fit(r)
+    monkeypatch.setattr(measurement, "_screened_nonlinearity", lambda result, frames: real(result))
+    full = growth_fit(r)
+    np.testing.assert_equal(fast.as_dict(), full.as_dict())  # NaN equals NaN here
+    np.testing.assert_equal(fast.rate, full.rate)
+    resolved = int((r.spread >= measurement.FLOOR_FACTOR * fast.floor).sum())
+    assert sum(asked) <= resolved + 1  # + frame 1, which frame 0 borrows

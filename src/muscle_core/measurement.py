@@ -145,28 +145,36 @@ def nonlinearity(
     return out
 
 
-def _screened_nonlinearity(result: SimulationResult) -> Array:
-    """nonlinearity() exactly where a window can be, inf where it clearly cannot.
+def _screened_nonlinearity(result: SimulationResult, frames: NDArray[np.intp]) -> Array:
+    """nonlinearity() exactly where a window can be, inf where it cannot.
 
-    A long run of a large chain has many points; the nonlinearity changes smoothly in
-    time, so a coarse pass (about COARSE_POINTS points) finds the frames near which it is
-    small (within twice LINEAR_TOL, or twice the smallest seen), and only those
-    neighbourhoods are evaluated in full.
+    Only ``frames`` (the resolved ones) can be in a window, so only they are evaluated:
+    a stable run's spread often falls to its floor within a few dozen of 201 frames.
+    If they still hold many points (a long run of a large chain), a coarse pass over
+    every k-th of them (about COARSE_POINTS points) finds those near which the
+    nonlinearity is small (within twice LINEAR_TOL, or twice the smallest seen; it
+    changes smoothly in time), and only their neighbourhoods are evaluated in full.
     """
-    n_frames, n = result.stretch.shape
-    k = max(1, math.ceil(n_frames * n / COARSE_POINTS))
+    n = result.stretch.shape[1]
+    out = np.full(result.stretch.shape[0], np.inf)
+    if not frames.size:
+        return out
+    k = max(1, math.ceil(frames.size * n / COARSE_POINTS))
     if k == 1:
-        return nonlinearity(result)
-    coarse = np.union1d(np.arange(0, n_frames, k), [n_frames - 1])
+        out[frames] = nonlinearity(result, frames)[frames]
+        return out
+    at = np.union1d(np.arange(0, frames.size, k), [frames.size - 1])  # positions in frames
+    coarse = frames[at]
     rough = nonlinearity(result, coarse)[coarse]
     finite = rough[np.isfinite(rough)]
     limit = max(2.0 * LINEAR_TOL, 2.0 * finite.min()) if finite.size else np.inf
-    near = coarse[~(rough > limit)]  # NaN (unknown) frames stay candidates
-    spans = [np.arange(max(0, c - k), min(n_frames, c + k + 1)) for c in near]
-    out = np.full(n_frames, np.inf)
-    if spans:
-        fine = np.unique(np.concatenate(spans))
-        out[fine] = nonlinearity(result, fine)[fine]
+    near = at[~(rough > limit)]  # NaN (unknown) frames stay candidates
+    out[coarse] = rough  # exact values; those above the limit cannot be in a window
+    if near.size:
+        spans = [np.arange(max(0, c - k), min(frames.size, c + k + 1)) for c in near]
+        fine = np.setdiff1d(frames[np.unique(np.concatenate(spans))], coarse)
+        if fine.size:
+            out[fine] = nonlinearity(result, fine)[fine]
     return out
 
 
@@ -187,9 +195,10 @@ def growth_fit(result: SimulationResult) -> GrowthFit:
     lam_m = result.chain.lambda_m
     # the stretches hold lambda_M + d: deviations below a few ulp of lambda_M are noise
     floor = max(float(np.nan_to_num(result.spread_floor, nan=0.0)), 8 * np.spacing(lam_m))
-    nl = _screened_nonlinearity(result)
     with np.errstate(invalid="ignore"):
         resolved = np.isfinite(s) & (s >= FLOOR_FACTOR * floor)
+    nl = _screened_nonlinearity(result, np.flatnonzero(resolved))
+    with np.errstate(invalid="ignore"):
         window = _longest(resolved & (nl <= LINEAR_TOL))
     linear = window is not None
     if window is None:
