@@ -129,7 +129,7 @@ class Target:
             raise SystemExit(f"not a git ref: {value}")
         tmp = tempfile.TemporaryDirectory(prefix=f"browser-bench-{name}-")
         archive = subprocess.run(
-            ["git", "archive", "--format=tar", commit, "app", "src"],
+            ["git", "archive", "--format=tar", commit, "app", "src", "deploy"],
             cwd=_common.ROOT,
             capture_output=True,
             check=True,
@@ -167,8 +167,12 @@ class Server:
             },
         )
         if mode == "lab":
+            # the target's own lab server (its deploy/), so that a ref is served as it was
+            entry = target.root / "deploy" / "entrypoint.py"
+            if not entry.exists():
+                entry = _common.ROOT / "deploy" / "entrypoint.py"
             printed = subprocess.run(
-                [sys.executable, str(_common.ROOT / "deploy" / "entrypoint.py"), "--print-command"],
+                [sys.executable, str(entry), "--print-command"],
                 env=env,
                 capture_output=True,
                 text=True,

@@ -112,7 +112,9 @@ def stats(values: list[float]) -> dict[str, Any]:
 class Server:
     """One app served by the image's command on a free loopback port."""
 
-    def __init__(self, name: str, app: Path, pythonpath: Path | None = None) -> None:
+    def __init__(
+        self, name: str, app: Path, pythonpath: Path | None = None, deploy: Path | None = None
+    ) -> None:
         self.name = name
         self.app = app
         self.port = free_port()
@@ -132,16 +134,18 @@ class Server:
         )
         if pythonpath is not None:
             self.env["PYTHONPATH"] = str(pythonpath)
+        deploy = deploy if deploy is not None else REPO / "deploy"
+        self.deploy = deploy
         argv = json.loads(
             subprocess.run(
-                [sys.executable, str(REPO / "deploy" / "entrypoint.py"), "--print-command"],
+                [sys.executable, str(deploy / "entrypoint.py"), "--print-command"],
                 env=self.env,
                 capture_output=True,
                 text=True,
                 check=True,
             ).stdout
         )["argv"]
-        app_dir = str(REPO / "app")
+        app_dir = str(deploy.parent / "app")
         self.argv = [str(app) if a == app_dir else a for a in argv]
         # as the entry point does: the PANEL_ settings it turned into flags are dropped
         self.env = {k: v for k, v in self.env.items() if not k.startswith("PANEL_")}
@@ -240,9 +244,10 @@ class Server:
 
 
 def export_old_app(ref: str, into: Path) -> Path:
-    """``git archive REF app src`` into ``into``; returns it (app/ and src/ inside)."""
+    """``git archive REF app src deploy`` into ``into``; returns it (app/, src/ and the lab
+    server's deploy/ inside: the old app is served by its own lab server)."""
     archive = subprocess.run(
-        ["git", "archive", ref, "app", "src"], cwd=REPO, capture_output=True, check=True
+        ["git", "archive", ref, "app", "src", "deploy"], cwd=REPO, capture_output=True, check=True
     ).stdout
     subprocess.run(["tar", "-x", "-C", str(into)], input=archive, check=True)
     return into
@@ -318,6 +323,9 @@ class LightSession:
         self._ws = await websocket_connect(
             HTTPRequest(ws, request_timeout=timeout), subprotocols=["bokeh", token[1]]
         )
+        # as browsers do: a Bokeh message is three frames, and with Nagle's algorithm the
+        # second waits for the server's delayed acknowledgement (40 ms on Linux) of the first
+        self._ws.stream.set_nodelay(True)
         header, _, _ = await asyncio.wait_for(self._message(), timeout)
         assert header["msgtype"] == "ACK", header
         await self._send("PULL-DOC-REQ", {})
@@ -722,7 +730,9 @@ async def run(a: argparse.Namespace) -> dict[str, Any]:
     for name in a.apps:
         if name == "old":
             old = export_old_app(a.old_ref, Path(tmp.name))
-            servers[name] = Server("old", old / "app", pythonpath=old / "src")
+            servers[name] = Server(
+                "old", old / "app", pythonpath=old / "src", deploy=old / "deploy"
+            )
         elif name == "new":
             servers[name] = Server("new", REPO / "app")
         elif name == "minimal":
@@ -751,7 +761,9 @@ async def run(a: argparse.Namespace) -> dict[str, Any]:
                 if scenario not in a.only:
                     continue
                 path = srv.env.get("PYTHONPATH")
-                srv = servers[name] = Server(srv.name, srv.app, Path(path) if path else None)
+                srv = servers[name] = Server(
+                    srv.name, srv.app, Path(path) if path else None, deploy=srv.deploy
+                )
                 srv.start()
                 log(f"{name}: {scenario}")
                 if scenario == "updates":

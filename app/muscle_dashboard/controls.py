@@ -21,7 +21,9 @@ Served, the other widget of a moved control (the box of a slider, the slider of 
 and the controls a preset or a map click moves show the new value with its answer
 (``later``, :meth:`ModelControls.refresh_stale`): the echo goes to the browser in the
 answer's message, one PATCH-DOC per move instead of two, and the controls show the
-settings of the views on screen, as the URL does.
+settings of the views on screen, as the URL does. A slider is not sent back the value
+its own hand set: arriving after the hand has moved on, the echo pulled the handle back,
+and the release applied that older value (4 of 30 fast drags in Chromium before this).
 """
 
 from __future__ import annotations
@@ -156,6 +158,8 @@ class SliderControl(_Control):
         #: is an answer in work? (ModelControls); a slider moved meanwhile waits for it
         self.busy: Callable[[], bool] = lambda: False
         self.pending: Any = None
+        #: the last value the hand set the model to
+        self._hand: Any = None
 
     def _build(self) -> Any:
         v = self.value
@@ -186,6 +190,11 @@ class SliderControl(_Control):
 
     def _show(self, value: Any) -> None:
         self.box.value = value
+        if self.pending is not None or value == self._hand:
+            # the handle is where the hand put it, or beyond (its newest position waits,
+            # or is on its way): an echo would pull it back, and the release would apply
+            # that value. (The hand's 1.0750000000000002 is the model's 1.075: a change.)
+            return
         # a typed value beyond the classroom range widens the slider to reach it
         self.slider.update(start=min(self.start, value), end=max(self.end, value), value=value)
 
@@ -203,12 +212,14 @@ class SliderControl(_Control):
                 self.pending = value
                 return
             self.pending = None
+            self._hand = value
             self._set(value)
 
     def flush(self) -> None:
         """Apply the newest position the slider was dragged to while busy, if any."""
         value, self.pending = self.pending, None
         if value is not None and value != self.value:
+            self._hand = value
             self._set(value)
 
 
