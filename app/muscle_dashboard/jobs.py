@@ -150,6 +150,16 @@ def _start_worker(app_dir: str, flags: Any) -> None:
     runner.worker_start(flags)
 
 
+#: The lab image sets these for the server (Dockerfile: freed memory goes back to the
+#: system). They also fix glibc's mmap threshold at 128 kB, which switches off its
+#: adaptive threshold: then every array of a run at N = 200 (the 201 x 400 solution is
+#: 643 kB) is a fresh mapping whose pages fault in. A worker holds little (its caches are
+#: 4 MiB) and runs one solve after another, so it keeps glibc's defaults. Worker CPU per
+#: run at N = 200: 39.5 -> 30.6 and 38.4 -> 28.0 ms (medians of 46 settings, a worker of
+#: each kind, interleaved, two runs); worker RSS 194.6 -> 197.4 MB.
+WORKER_UNSET = ("MALLOC_MMAP_THRESHOLD_", "MALLOC_TRIM_THRESHOLD_")
+
+
 class ProcessWork:
     """Runs :func:`~.runner.compute` in ``processes`` spawned worker processes.
 
@@ -183,10 +193,13 @@ class ProcessWork:
         added = _APP_DIR not in sys.path
         if added:
             sys.path.append(_APP_DIR)
+        # a worker starts with glibc's own malloc thresholds (see WORKER_UNSET)
+        unset = {k: os.environ.pop(k) for k in WORKER_UNSET if k in os.environ}
         try:
             for _ in range(self.processes):
                 pool.submit(os.getpid)  # each submit starts a worker while none is idle
         finally:
+            os.environ.update(unset)
             if added:
                 sys.path.remove(_APP_DIR)
         return pool

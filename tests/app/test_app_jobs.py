@@ -93,6 +93,24 @@ def test_a_worker_process_computes_and_stops_when_cancelled():
         work.pool.shutdown(wait=True)
 
 
+def test_a_worker_starts_with_glibcs_own_malloc_thresholds(monkeypatch):
+    """The server's fixed malloc thresholds (the lab image's ENV) are not a worker's:
+    with them, every large array of a run is a fresh mapping (jobs.WORKER_UNSET)."""
+    import os
+
+    monkeypatch.setenv("MALLOC_MMAP_THRESHOLD_", "131072")
+    monkeypatch.setenv("MALLOC_TRIM_THRESHOLD_", "131072")
+    monkeypatch.setenv("MALLOC_ARENA_MAX", "2")
+    work = jobs.ProcessWork(1)
+    try:
+        names = ("MALLOC_MMAP_THRESHOLD_", "MALLOC_TRIM_THRESHOLD_", "MALLOC_ARENA_MAX")
+        seen = [work.pool.submit(os.getenv, n).result(timeout=120) for n in names]
+        assert seen == [None, None, "2"]
+        assert os.environ["MALLOC_MMAP_THRESHOLD_"] == "131072"  # the server keeps its own
+    finally:
+        work.pool.shutdown(wait=True)
+
+
 def test_two_workers_by_default_where_two_cores_are_there(monkeypatch, caplog):
     for cores, want in ((1, 1), (2, 2), (8, 2)):
         monkeypatch.setattr(jobs.os, "sched_getaffinity", lambda _pid, c=cores: set(range(c)))
