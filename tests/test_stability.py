@@ -115,3 +115,22 @@ def test_the_verdict_depends_only_on_the_sign_of_the_slope():
             v = verdict(r)
             assert v.stable == (slope > 0), (m.curves, lm)
             assert report(c).stable == (slope > 0)
+
+
+@pytest.mark.parametrize(
+    "muscle, lambda_m",
+    [(Muscle(chi_bm=1.0), 0.5), (Muscle(activation=0.0), 1.2), (Muscle(), 1.8)],
+)
+def test_without_damping_the_verdict_is_neutral_and_the_spectrum_undamped(muscle, lambda_m):
+    """No damping at lambda_M (chi_BM = 1; a = 0; F_A = 0 beyond sfu's 1.75): the chain is
+    springs and masses, its spectrum the undamped one on the imaginary axis (the paper's
+    Jacobian, dense), and linear theory says neither stable nor unstable but neutral."""
+    c = Chain(muscle, lambda_m=lambda_m, segments=9)
+    rep = report(c)
+    assert rep.neutral and not rep.stable and rep.word == "neutral (no damping)"
+    ours = damped_spectrum(c)
+    assert np.all(ours.real == 0.0)
+    dense = np.linalg.eigvals(papers_jacobian(c))
+    assert_same_spectrum(ours, dense, rtol=1e-8, atol=1e-8 * np.abs(dense).max())
+    for lam, word in ((0.85, "stable"), (1.15, "unstable")):  # damped: as before
+        assert report(Chain(lambda_m=lam, segments=9)).word == word

@@ -73,8 +73,8 @@ def why(out: Outcome, word: str) -> str | None:
                 f"∂F/∂ε̇ negative. The run {ends}: F_V is flat beyond its sloped part, so "
                 "the negative damping saturates once the strain rates leave it."
             )
-    if word == "stopped" or v.state == "failed":  # an unfinished run says nothing yet
-        return None
+    if word == "stopped" or v.state == "failed" or rep.neutral:
+        return None  # an unfinished run says nothing yet; neutral: neither would grow
     if grows != (not rep.stable):
         return (
             "The run and the linear theory disagree: the perturbation may be too large "
@@ -106,7 +106,7 @@ def status_html(out: Outcome, *, server_ms: float | None = None) -> str:
     rep, v, res = out.report, out.verdict, out.result
     assert v is not None  # compute() sets it whenever it sets result
     chain = res.chain
-    linear = "unstable" if not rep.stable else "stable"
+    linear = rep.word
     if word == "stopped":
         detail = f"{STOPPED} (t = {_num(float(res.t[-1]), 's')} of {_num(chain.t_end, 's')} done)"
     elif word == "splits":

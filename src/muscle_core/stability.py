@@ -389,6 +389,21 @@ class StabilityReport:
     growth_rate_bounds: tuple[float, float] = (np.nan, np.nan)
     oscillatory: bool = False
 
+    @property
+    def neutral(self) -> bool:
+        """The largest real part is zero: no damping at lambda_M (a = 0, chi_BM = 1, or
+        F_A(lambda_M) = 0, e.g. beyond sfu's 1.75), so to linear order a perturbation
+        neither grows nor decays (undamped oscillations where the slope is positive).
+        Not ``stable`` (that is asymptotic), and not growing either."""
+        return self.growth_rate_predicted == 0.0
+
+    @property
+    def word(self) -> str:
+        """The verdict in words: 'stable', 'neutral (no damping)' or 'unstable'."""
+        if self.stable:
+            return "stable"
+        return "neutral (no damping)" if self.neutral else "unstable"
+
 
 def report(chain: Chain) -> StabilityReport:
     """The linear verdict of ``chain``: largest real parts of both spectra, 1/s.

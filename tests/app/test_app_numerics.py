@@ -120,3 +120,18 @@ def test_the_map_hover_shows_the_bounds_of_a_kinked_curve_only(dashboard):
     _, _, g = _map_cells(dashboard)
     assert "lower" not in g
     assert "one-sided bounds" not in dict(dashboard.map_view.hover.tooltips)
+
+
+def test_without_damping_the_status_and_the_spectrum_say_neutral(dashboard):
+    """chi_BM = 1: the base material alone, no damping; the spectrum is on the imaginary
+    axis, and neither the status nor the spectrum's title call it unstable."""
+    with dashboard.hold():
+        dashboard.muscle.chi_bm = 1.0
+        dashboard.chain.lambda_m = 0.5
+        dashboard.chain.segments = 3
+    chain = Chain(Muscle(chi_bm=1.0), lambda_m=0.5, segments=3)
+    assert np.all(damped_spectrum(chain).real == 0.0)  # the core's own spectrum
+    shown = dashboard.status.object
+    assert "neutral (no damping)" in _row(shown, "Linear theory (damped)")
+    assert 'class="why"' not in shown  # no disagreement claimed with the run
+    assert "neutral (no damping)" in dashboard.spectrum.current.title

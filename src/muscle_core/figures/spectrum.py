@@ -181,7 +181,7 @@ def spectrum_data(chain: Chain, rep: StabilityReport | None = None) -> PlotData:
     }
     title = (
         f"λ_M = {chain.lambda_m:.3g}, N = {chain.segments}, "
-        f"χ_BM = {fmt(chain.muscle.chi_bm)}: " + ("stable" if rep.stable else "unstable")
+        f"χ_BM = {fmt(chain.muscle.chi_bm)}: " + rep.word
     ) + (
         f"\nmax Re ω: damped {_rate(rep.growth_rate_predicted)}, "
         f"undamped {_rate(rep.growth_rate_undamped)}"
