@@ -28,17 +28,23 @@ def test_moves_during_a_run_wait_and_only_the_newest_is_applied(document):
     assert dash.chain.lambda_m == 1.15 and len(pool.jobs) == 3
 
 
+def _served_like(document, pool):
+    """A dashboard whose controls echo a setting with its answer, as served."""
+    import panel as pn
+    from muscle_dashboard.dashboard import Dashboard
+
+    dash = Dashboard(executor=pool)
+    pn.Column(*dash.sidebar(), *dash.main()).get_root(document)
+    dash.echo_with_answer = True
+    return dash
+
+
 def test_an_answer_during_a_drag_leaves_the_handle_where_the_hand_is(document):
     """Served, a control echoes its setting with the answer. An answer to an earlier
     position of a drag must not set the handle back: the release would apply it (seen
     in a browser: a drag released at lambda_M = 0.955 ended at 1.015)."""
-    import panel as pn
-    from muscle_dashboard.dashboard import Dashboard
-
     pool = ManualExecutor()
-    dash = Dashboard(executor=pool)
-    pn.Column(*dash.sidebar(), *dash.main()).get_root(document)
-    dash.echo_with_answer = True  # as served
+    dash = _served_like(document, pool)
     lam = dash.controls.lambda_m
     lam.slider.value = 1.45
     lam.slider.value = 0.85  # the hand moves on while 1.45 is in work
@@ -54,13 +60,8 @@ def test_the_echo_of_the_hands_own_value_is_not_sent_back_to_the_handle(document
     """The hand's 1.0750000000000002 is the model's 1.075 (rounded): echoing it would
     send the handle a change, which, arriving after the hand has moved on, pulls the
     handle back (seen in a browser, 1 drag in 10)."""
-    import panel as pn
-    from muscle_dashboard.dashboard import Dashboard
-
     pool = ManualExecutor()
-    dash = Dashboard(executor=pool)
-    pn.Column(*dash.sidebar(), *dash.main()).get_root(document)
-    dash.echo_with_answer = True  # as served
+    dash = _served_like(document, pool)
     lam = dash.controls.lambda_m
     lam.slider.value = 1.0750000000000002
     assert dash.chain.lambda_m == 1.075
