@@ -197,6 +197,7 @@ class SliderControl(_Control):
             return
         # a typed value beyond the classroom range widens the slider to reach it
         self.slider.update(start=min(self.start, value), end=max(self.end, value), value=value)
+        self._hand = None  # the handle shows a value the hand did not set
 
     def _typed(self, _attr: str, _old: Any, new: Any) -> None:
         if not self._syncing and new != self.value:

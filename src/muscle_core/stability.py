@@ -391,10 +391,10 @@ class StabilityReport:
 
     @property
     def neutral(self) -> bool:
-        """The largest real part is zero: no damping at lambda_M (a = 0, chi_BM = 1, or
-        F_A(lambda_M) = 0, e.g. beyond sfu's 1.75), so to linear order a perturbation
-        neither grows nor decays (undamped oscillations where the slope is positive).
-        Not ``stable`` (that is asymptotic), and not growing either."""
+        """The largest real part is zero: to linear order a perturbation neither grows
+        nor decays. This is the case without damping at lambda_M (a = 0, chi_BM = 1, or
+        F_A(lambda_M) = 0, e.g. beyond sfu's 1.75) and a slope >= 0: undamped
+        oscillations. Not ``stable`` (that is asymptotic), and not growing either."""
         return self.growth_rate_predicted == 0.0
 
     @property

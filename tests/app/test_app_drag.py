@@ -71,3 +71,6 @@ def test_the_echo_of_the_hands_own_value_is_not_sent_back_to_the_handle(document
     lam.box.value = 1.3  # typed: now the handle follows
     pool.finish(1)
     assert lam.slider.value == 1.3
+    lam.box.value = 1.075  # typed back to the hand's old value: the handle follows too
+    pool.finish(2)
+    assert lam.slider.value == 1.075
