@@ -1,6 +1,7 @@
-"""The chain's right-hand side compiled (muscle_core.kernels) against its numpy definition.
+"""The chain's right-hand side and Jacobian compiled (muscle_core.kernels) against numpy.
 
-In the same process, for each N: one right-hand-side call (best of 5 x 2000 calls) and one
+In the same process, for each N: one right-hand-side call and one banded Jacobian (best
+of 5 x 2000 calls each) and one
 dashboard run (``simulate`` with the defaults, lambda_M = 1.15: a split; median of
 ``--repeats``), with ``ChainODE(compiled=True)`` and with the numpy path (the peer). Also
 the first call in a fresh process: compiling, with numba's on-disk cache in place, and on
@@ -38,11 +39,15 @@ print(time.perf_counter() - t)
 """
 
 
-def per_call(segments: int, compiled: bool) -> float:
+def per_call(segments: int, compiled: bool, jacobian: bool = False) -> float:
     ode = ChainODE(Chain(Muscle(), segments=segments, lambda_m=1.15), compiled=compiled)
     y = np.random.default_rng(0).normal(size=ode.size) * 1e-3
     out = np.empty(ode.size)
-    return min(timeit.repeat(lambda: ode.rhs(0.0, y, out), number=2000, repeat=5)) / 2000
+
+    def call() -> object:
+        return ode.jac_banded(0.0, y) if jacobian else ode.rhs(0.0, y, out)
+
+    return min(timeit.repeat(call, number=2000, repeat=5)) / 2000
 
 
 def per_run(segments: int, compiled: bool, repeats: int) -> float:
@@ -84,6 +89,8 @@ def main() -> int:
             "segments": n,
             "rhs_numpy_us": 1e6 * per_call(n, False),
             "rhs_compiled_us": 1e6 * per_call(n, True),
+            "jac_numpy_us": 1e6 * per_call(n, False, jacobian=True),
+            "jac_compiled_us": 1e6 * per_call(n, True, jacobian=True),
             "run_numpy_ms": 1e3 * per_run(n, False, a.repeats),
             "run_compiled_ms": 1e3 * per_run(n, True, a.repeats),
         }
@@ -93,6 +100,8 @@ def main() -> int:
                 n,
                 f"{r['rhs_numpy_us']:.1f} us",
                 f"{r['rhs_compiled_us']:.1f} us",
+                f"{r['jac_numpy_us']:.1f} us",
+                f"{r['jac_compiled_us']:.1f} us",
                 f"{r['run_numpy_ms']:.1f} ms",
                 f"{r['run_compiled_ms']:.1f} ms",
                 f"{r['run_numpy_ms'] / r['run_compiled_ms']:.1f}x",
@@ -102,7 +111,8 @@ def main() -> int:
         cold = first_call(tmp)  # an empty cache: compiles and fills it
         warm = statistics.median(first_call(tmp) for _ in range(3))
     plain = statistics.median(first_call(None) for _ in range(3))
-    print(_common.table(["N", "rhs numpy", "rhs compiled", "run numpy", "run compiled", ""], rows))
+    head = ["N", "rhs numpy", "rhs compiled", "jac numpy", "jac compiled"]
+    print(_common.table([*head, "run numpy", "run compiled", ""], rows))
     print(
         f"fresh process, import + first run: {cold:.2f} s compiling, {warm:.2f} s from "
         f"numba's cache, {plain:.2f} s on the numpy path"

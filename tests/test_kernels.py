@@ -1,4 +1,4 @@
-"""The compiled right-hand side (muscle_core.kernels) against the numpy definition."""
+"""The compiled right-hand side and Jacobian (muscle_core.kernels) against the numpy definition."""
 
 import os
 import subprocess
@@ -47,6 +47,28 @@ def test_compiled_rhs_equals_the_numpy_definition(segments, settings):
         np.testing.assert_allclose(fast.rhs(0.0, y), want, rtol=1e-12, atol=1e-13 * scale)
 
 
+@pytest.mark.parametrize("segments", [3, 17, 200])
+@pytest.mark.parametrize(
+    "settings",
+    [
+        {},
+        {"chi_bm": 0.0015},
+        {"chi_bm": 0.3, "kappa_ratio": 12.0, "nu": 0.3, "lame": "standard"},
+        {"activation": 0.4, "chi_bm": 0.01},
+    ],
+)
+def test_compiled_jacobian_equals_the_numpy_definition(segments, settings):
+    """Every stretch and rate piece of F_A, F_V, F_P and F_NH (l < 1 and l >= 1)."""
+    chain = Chain(Muscle(**settings), segments=segments, lambda_m=1.1)
+    fast, ref = ChainODE(chain), ChainODE(chain, compiled=False)
+    assert fast._slopes is not None and ref._slopes is None
+    rng = np.random.default_rng(segments + 1)
+    for y in states(ref, rng, 20):
+        want = ref.jac_banded(0.0, y)
+        scale = np.abs(want).max()
+        np.testing.assert_allclose(fast.jac_banded(0.0, y), want, rtol=1e-12, atol=1e-13 * scale)
+
+
 def test_a_nan_state_gives_nan_where_it_reaches():
     """As the numpy path: a NaN position (CVODE's failure mode) reaches its neighbours."""
     chain = Chain(Muscle(), segments=5)
@@ -56,11 +78,16 @@ def test_a_nan_state_gives_nan_where_it_reaches():
     got = fast.rhs(0.0, y)
     np.testing.assert_array_equal(np.isnan(got), np.isnan(ref.rhs(0.0, y)))
     np.testing.assert_array_equal(np.isnan(got[1::2]), [True, True, True, False])
+    # the Jacobian: NaN in the rows and columns of the nodes next to the NaN position
+    jac = fast.jac_banded(0.0, y)
+    np.testing.assert_array_equal(np.isnan(jac), np.isnan(ref.jac_banded(0.0, y)))
+    assert np.isnan(jac).any()
 
 
 @pytest.mark.parametrize("curves", ["degroote2016", "thelen2003"])
 def test_other_families_keep_the_numpy_path(curves):
-    assert ChainODE(Chain(Muscle(curves=curves), segments=5))._compiled is None
+    ode = ChainODE(Chain(Muscle(curves=curves), segments=5))
+    assert ode._compiled is None and ode._slopes is None
 
 
 def test_a_run_is_the_same_either_way(monkeypatch):
@@ -90,7 +117,8 @@ def test_a_kernel_numba_cannot_compile_falls_back_to_numpy(monkeypatch):
         with pytest.warns(RuntimeWarning, match="LLVM says no.*numpy path"):
             assert not kernels.enabled()
         chain = Chain(Muscle(), segments=17, lambda_m=1.15)
-        assert ChainODE(chain)._compiled is None
+        ode = ChainODE(chain)
+        assert ode._compiled is None and ode._slopes is None
         assert simulate(chain).success
     finally:
         kernels._compiled.cache_clear()

@@ -25,7 +25,7 @@ import param
 from numpy.typing import NDArray
 
 from .integrate import LBAND, UBAND, Integration, integrate
-from .kernels import chain_rhs
+from .kernels import chain_rhs, chain_slopes
 from .muscle import HillForce, Muscle
 from .runcontrol import Status, Watch
 
@@ -134,8 +134,9 @@ class ChainODE:
     State y = (x_1, w_1, ..., x_{N-1}, w_{N-1}); t in seconds.
         dx_i/dt = eps0 w_i,   dw_i/dt = g (F_{i+1} - F_i) / F0,   g = F0 / (m_i l_s eps0).
 
-    ``compiled``: evaluate the right-hand side with :mod:`.kernels` where it applies (the
-    sfu curves, numba installed); False keeps the numpy reference path.
+    ``compiled``: evaluate the right-hand side and the Jacobian's slopes with
+    :mod:`.kernels` where it applies (the sfu curves, numba installed); False keeps the
+    numpy reference path.
     """
 
     def __init__(self, chain: Chain, *, compiled: bool = True) -> None:
@@ -150,6 +151,7 @@ class ChainODE:
         self._pad = np.zeros(2 * self.n + 2)
         # the same formulas compiled, for the sfu curves (kernels; None: numpy below)
         self._compiled = chain_rhs(mu, self.lambda_m, self.eps0, self.gain) if compiled else None
+        self._slopes = chain_slopes(mu, self.lambda_m, self.gain) if compiled else None
 
     # -- helpers ---------------------------------------------------------------------
     def stretch_rate(self, y: Array) -> tuple[Array, Array]:
@@ -185,6 +187,10 @@ class ChainODE:
         segment i+1 depends on (x_{i+1} - x_i, w_{i+1} - w_i) and segment i on
         (x_i - x_{i-1}, w_i - w_{i-1}). K = dF/dl and C = dF/de per segment.
         """
+        if self._slopes is not None:
+            k, c = np.empty(self.n), np.empty(self.n)
+            self._slopes(y, k, c)  # already times the gain
+            return banded_jacobian(self.eps0, k, c, self.n - 1)
         lam, e = self.stretch_rate(y)
         _, k, c = self.hill.with_slopes(lam, e)
         return banded_jacobian(self.eps0, self.gain * k, self.gain * c, self.n - 1)

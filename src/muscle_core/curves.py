@@ -148,7 +148,8 @@ class PiecewisePolynomial:
         self.coeffs = coeffs
         powers = np.arange(degree, 0, -1, dtype=float)
         dcoeffs = coeffs[:, :-1] * powers if degree > 0 else np.zeros((len(pieces), 1))
-        self._dcoeffs = dcoeffs
+        #: the derivative's coefficients, one row per piece as ``coeffs`` (same shifts)
+        self.dcoeffs = dcoeffs
 
     @staticmethod
     def _horner(c: Array, dx: Array) -> Array:
@@ -170,7 +171,7 @@ class PiecewisePolynomial:
         k = self.breaks.searchsorted(x, side="right").ravel()
         dx = x.ravel() - self.shifts[k]
         y = self._horner(self.coeffs[k], dx).reshape(x.shape)
-        dy = self._horner(self._dcoeffs[k], dx).reshape(x.shape)
+        dy = self._horner(self.dcoeffs[k], dx).reshape(x.shape)
         return y, dy
 
 

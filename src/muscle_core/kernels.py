@@ -1,4 +1,4 @@
-"""A compiled right-hand side of the isometric chain for the sfu curves (numba).
+"""A compiled right-hand side and Jacobian of the isometric chain for the sfu curves (numba).
 
 The chain's right-hand side (eq. odes_hill_only, scaled as in
 :class:`~muscle_core.chain.ChainODE`) is called a few hundred times per run on a few
@@ -6,7 +6,9 @@ dozen segments. There numpy's per-call overhead is most of the cost: about 25 nu
 per evaluation, 38 us at N = 17 and 66 us at N = 200 (benchmarks/kernels.py). For the
 default curves (sfu: F_A a sum of sines, F_V and F_P piecewise polynomials) and the
 Neo-Hookean base material, :func:`chain_rhs` evaluates the same formulas in one compiled
-loop over the segments.
+loop over the segments, and :func:`chain_slopes` the segments' dF/dl and dF/de that the
+banded Jacobian is made of (numpy's ``force_and_slopes`` takes about 117 us a call at
+N = 17, called 20-50 times a run).
 
 The numpy path (:class:`~muscle_core.muscle.HillForce`) stays the definition and the
 fallback: for the other curve families, where numba is missing, and with
@@ -23,7 +25,7 @@ import math
 import os
 import warnings
 from collections.abc import Callable
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -33,19 +35,21 @@ from .curves import PiecewisePolynomial, SFUActiveForceLength
 if TYPE_CHECKING:
     from .muscle import Muscle
 
-__all__ = ["chain_rhs", "enabled", "warm"]
+__all__ = ["chain_rhs", "chain_slopes", "enabled", "warm"]
 
 Array = NDArray[np.float64]
 RHS = Callable[[Array, Array], None]
+Slopes = Callable[[Array, Array, Array], None]
 
 # params: the scalars of one setting, in this order
 _LAMBDA_M, _EPS0, _GAIN, _CHI, _ACTIVATION, _FA_LO, _FA_HI, _NH_K, _NH_MU, _NH_LA = range(10)
 
 
-def _piece_table(pp: PiecewisePolynomial) -> Array:
-    """One row per piece: (left breakpoint, shift, coefficients highest power first)."""
+def _piece_table(pp: PiecewisePolynomial, derivative: bool = False) -> Array:
+    """One row per piece: (left breakpoint, shift, coefficients highest power first),
+    of the polynomial or (``derivative``) of its derivative."""
     starts = np.concatenate([[-np.inf], pp.breaks])
-    return np.column_stack([starts, pp.shifts, pp.coeffs])
+    return np.column_stack([starts, pp.shifts, pp.dcoeffs if derivative else pp.coeffs])
 
 
 def _piece_py(table, x):  # pragma: no cover - compiled by numba
@@ -61,7 +65,7 @@ def _piece_py(table, x):  # pragma: no cover - compiled by numba
     return v
 
 
-_piece = _piece_py  # compiled by _compiled(), before _rhs_py, which calls it
+_piece = _piece_py  # compiled by _compiled(), before the kernels, which call it
 
 
 def _rhs_py(y, out, p, fa, fv, fp):  # pragma: no cover - compiled by numba
@@ -104,6 +108,50 @@ def _rhs_py(y, out, p, fa, fv, fp):  # pragma: no cover - compiled by numba
         f_prev = f
 
 
+def _slopes_py(y, k, c, p, fa, fv, fp, dfv, dfp):  # pragma: no cover - compiled by numba
+    """g dF/dl and g dF/de / F0 of every segment (eq. force_hill_plus_bm differentiated, as
+    :func:`~muscle_core.muscle.force_and_slopes`), into ``k`` and ``c`` (length N):
+
+        K = (1 - chi) [a F_A'(l) F_V(e) + F_P'(l)] + chi F_NH'(l),   C = (1 - chi) a F_A(l) F_V'(e).
+    """
+    nodes = y.size // 2
+    lambda_m, gain = p[0], p[2]
+    chi, activation = p[3], p[4]
+    fa_lo, fa_hi = p[5], p[6]
+    nh_k, nh_mu, nh_la = p[7], p[8], p[9]
+    for i in range(nodes + 1):
+        x_left = y[2 * i - 2] if i > 0 else 0.0
+        w_left = y[2 * i - 1] if i > 0 else 0.0
+        x_right = y[2 * i] if i < nodes else 0.0
+        w_right = y[2 * i + 1] if i < nodes else 0.0
+        lam = x_right - x_left + lambda_m
+        e = w_right - w_left
+        # NaN (CVODE's failure mode) propagates as in numpy: no test for it here
+        fa_v = 0.0
+        fa_d = 0.0
+        if fa_lo <= lam <= fa_hi:
+            for j in range(fa.shape[1]):
+                phase = fa[1, j] * lam + fa[2, j]
+                fa_v += fa[0, j] * math.sin(phase)
+                fa_d += fa[0, j] * fa[1, j] * math.cos(phase)
+        fv_v = _piece(fv, e)
+        kk = activation * fa_d * fv_v + _piece(dfp, lam)
+        cc = activation * fa_v * _piece(dfv, e)
+        if chi != 0.0:
+            nh_d = 0.0
+            if lam >= 1.0:
+                nh_d = nh_k * (nh_mu + (nh_la - nh_la * math.log(lam) + nh_mu) / (lam * lam))
+            kk = kk * (1.0 - chi) + chi * nh_d
+            cc *= 1.0 - chi
+        k[i] = gain * kk
+        c[i] = gain * cc
+
+
+class _Kernels(NamedTuple):
+    rhs: Callable[..., None]
+    slopes: Callable[..., None]
+
+
 def enabled() -> bool:
     """Whether the compiled path is available (numba importable, MUSCLE_CORE_JIT not 0)."""
     return _compiled() is not None
@@ -116,8 +164,8 @@ def warm() -> None:
 
 
 @functools.cache
-def _compiled() -> Callable[..., None] | None:
-    """The compiled kernel, compiled here for the arguments CVODE passes (a read-only
+def _compiled() -> _Kernels | None:
+    """The compiled kernels, compiled here for the arguments CVODE passes (a read-only
     state); None without numba, with MUSCLE_CORE_JIT=0, or if numba fails on it (then a
     warning says so and the numpy path runs)."""
     if os.environ.get("MUSCLE_CORE_JIT", "1").strip() == "0":
@@ -130,10 +178,10 @@ def _compiled() -> Callable[..., None] | None:
     try:
         try:
             _piece = numba.njit(cache=True, nogil=True, inline="always")(_piece_py)
-            kernel = numba.njit(cache=True, nogil=True)(_rhs_py)
+            kernel = _Kernels(*(numba.njit(cache=True, nogil=True)(f) for f in _PY))
         except RuntimeError:  # numba found no writable cache directory
             _piece = numba.njit(nogil=True, inline="always")(_piece_py)
-            kernel = numba.njit(nogil=True)(_rhs_py)
+            kernel = _Kernels(*(numba.njit(nogil=True)(f) for f in _PY))
         _first_call(kernel)
     except Exception as exc:  # a broken numba or LLVM must not stop a run
         warnings.warn(
@@ -146,13 +194,17 @@ def _compiled() -> Callable[..., None] | None:
     return kernel
 
 
-def _first_call(kernel: Callable[..., None]) -> None:
+_PY = (_rhs_py, _slopes_py)
+
+
+def _first_call(kernel: _Kernels) -> None:
     from .muscle import Muscle
 
     args = _arguments(Muscle(), 1.0, 1.0, 1.0)
     y = np.zeros(4)
     y.flags.writeable = False
-    kernel(y, np.empty(4), *args)
+    kernel.rhs(y, np.empty(4), *args)
+    kernel.slopes(y, np.empty(3), np.empty(3), *args, *_derivatives(Muscle()))
 
 
 def _arguments(muscle: Muscle, lambda_m: float, eps0: float, gain: float) -> tuple[Array, ...]:
@@ -179,24 +231,50 @@ def _arguments(muscle: Muscle, lambda_m: float, eps0: float, gain: float) -> tup
     return p, fa, _piece_table(fv), _piece_table(fp)
 
 
+def _derivatives(muscle: Muscle) -> tuple[Array, Array]:
+    """(dfv, dfp): the tables of F_V' and F_P' (sfu curves)."""
+    fv, fp = muscle.family.velocity.piecewise, muscle.family.passive.piecewise
+    if fv is None or fp is None:
+        raise ValueError(f"the compiled kernel is for the sfu curves; got {muscle.curves!r}")
+    return _piece_table(fv, derivative=True), _piece_table(fp, derivative=True)
+
+
+def _applies(muscle: Muscle) -> bool:
+    fam = muscle.family
+    return (
+        type(fam.active) is SFUActiveForceLength
+        and fam.velocity.piecewise is not None
+        and fam.passive.piecewise is not None
+    )
+
+
 def chain_rhs(muscle: Muscle, lambda_m: float, eps0: float, gain: float) -> RHS | None:
     """``rhs(y, out)`` of the chain compiled for this muscle, or None where it does not apply.
 
     It applies to the sfu curves (any chi_BM, kappa_ratio, nu, lame, activation); the
     other families keep the numpy path. gain = F0 / (m_i l_s eps0) (ChainODE).
     """
-    fam = muscle.family
     kernel = _compiled()
-    if (
-        kernel is None
-        or type(fam.active) is not SFUActiveForceLength
-        or fam.velocity.piecewise is None
-        or fam.passive.piecewise is None
-    ):
+    if kernel is None or not _applies(muscle):
         return None
-    p, fa, fv, fp = _arguments(muscle, lambda_m, eps0, gain)
+    f, p, fa, fv, fp = kernel.rhs, *_arguments(muscle, lambda_m, eps0, gain)
 
     def rhs(y: Array, out: Array) -> None:
-        kernel(y, out, p, fa, fv, fp)
+        f(y, out, p, fa, fv, fp)
 
     return rhs
+
+
+def chain_slopes(muscle: Muscle, lambda_m: float, gain: float) -> Slopes | None:
+    """``slopes(y, k, c)``: g K / F0 and g C / F0 of the chain's N segments at the scaled
+    state ``y`` into ``k`` and ``c`` (:meth:`~muscle_core.chain.ChainODE.jac_banded`),
+    compiled for this muscle; None where :func:`chain_rhs` does not apply."""
+    kernel = _compiled()
+    if kernel is None or not _applies(muscle):
+        return None
+    f, args = kernel.slopes, (*_arguments(muscle, lambda_m, 1.0, gain), *_derivatives(muscle))
+
+    def slopes(y: Array, k: Array, c: Array) -> None:
+        f(y, k, c, *args)
+
+    return slopes
