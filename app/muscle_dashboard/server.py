@@ -13,6 +13,14 @@ once enough sessions have ended since the last one (a fifth of those alive, at l
 is measured by benchmarks/classroom.py (README); ``MUSCLE_DASHBOARD_GC=default`` keeps
 Python's own settings.
 
+Writes to closed connections. Panel (1.9.4) writes a message as several websocket
+frames; when the peer has gone, a later frame's write raises and the futures of the
+earlier frames are dropped unretrieved, so asyncio logs each at garbage collection as
+"Task exception was never retrieved" with a traceback. A student closing a tab during
+an update is routine, so the loop's exception handler (:func:`quiet_closed_writes`)
+logs those as one INFO line and passes every other error on
+(docs/upstream-panel-write-futures.md).
+
 Document validation. Bokeh checks every new document's models for consistency
 (``settings.perform_document_validation``, BOKEH_VALIDATE_DOC): the first page of the
 process is checked, and since every page is built by the same code, the others are not.
@@ -20,13 +28,14 @@ process is checked, and since every page is built by the same code, the others a
 
 from __future__ import annotations
 
+import asyncio
 import gc
 import logging
 import os
 import time
 from typing import Any
 
-__all__ = ["GC_THRESHOLDS", "page_built", "session_ended"]
+__all__ = ["GC_THRESHOLDS", "page_built", "quiet_closed_writes", "session_ended"]
 
 log = logging.getLogger("muscle_dashboard")
 
@@ -49,6 +58,10 @@ def page_built() -> None:
         return
     _state["tuned"] = True
     _warm_workers()
+    try:
+        quiet_closed_writes(asyncio.get_running_loop())
+    except RuntimeError:  # no loop running here (a page built outside a server)
+        pass
     from bokeh.settings import settings
 
     if os.environ.get("BOKEH_VALIDATE_DOC") is None:
@@ -66,6 +79,32 @@ def page_built() -> None:
     from tornado.ioloop import PeriodicCallback
 
     PeriodicCallback(_check, CHECK_PERIOD_S * 1e3).start()
+
+
+def quiet_closed_writes(loop: asyncio.AbstractEventLoop) -> None:
+    """Make ``loop`` log a never-retrieved write to a closed websocket as one INFO line;
+    every other context goes to the handler that was there (or asyncio's default)."""
+    from tornado.iostream import StreamClosedError
+    from tornado.websocket import WebSocketClosedError
+
+    previous = loop.get_exception_handler()
+    if getattr(previous, "quiets_closed_writes", False):
+        return
+
+    def handler(loop: asyncio.AbstractEventLoop, context: dict[str, Any]) -> None:
+        exc = context.get("exception")
+        if isinstance(exc, (WebSocketClosedError, StreamClosedError)) and isinstance(
+            context.get("future"), asyncio.Future
+        ):
+            log.info("a message to a closed connection was dropped (%s)", type(exc).__name__)
+            return
+        if previous is not None:
+            previous(loop, context)
+        else:
+            loop.default_exception_handler(context)
+
+    handler.quiets_closed_writes = True  # type: ignore[attr-defined]
+    loop.set_exception_handler(handler)
 
 
 def _warm_workers() -> None:

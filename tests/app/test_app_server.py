@@ -1,12 +1,17 @@
-"""Process tuning for a class: the collector's policy, and a page that validates cleanly."""
+"""Process tuning for a class: the collector's policy, a page that validates cleanly, and
+writes to closed connections logged as one line."""
 
+import asyncio
 import gc
+import logging
 
 import panel as pn
 import pytest
 from bokeh.core.validation.check import check_integrity
 from muscle_dashboard import server
 from muscle_dashboard.dashboard import Dashboard
+from tornado.iostream import StreamClosedError
+from tornado.websocket import WebSocketClosedError
 
 
 @pytest.fixture
@@ -55,3 +60,42 @@ def test_the_page_validates_without_warnings(document):
     document.add_root(dash.trajectories.models())
     issues = check_integrity(document.models)
     assert issues.error == [] and issues.warning == []
+
+
+def _never_retrieved(exc, quiet):
+    """A task that fails with ``exc`` and is dropped unawaited (as Panel drops the write
+    futures of a destroyed session), on a loop with or without the product's handler."""
+
+    async def scenario():
+        if quiet:
+            server.quiet_closed_writes(asyncio.get_running_loop())
+
+        async def write():
+            raise exc
+
+        task = asyncio.ensure_future(write())
+        await asyncio.sleep(0)
+        await asyncio.sleep(0)
+        assert task.done()
+        del task
+        gc.collect()
+
+    asyncio.run(scenario())
+
+
+@pytest.mark.parametrize("exc", [WebSocketClosedError(), StreamClosedError()])
+def test_a_write_to_a_closed_socket_is_one_info_line_not_a_traceback(exc, caplog):
+    caplog.set_level(logging.INFO)
+    _never_retrieved(exc, quiet=False)  # asyncio's default: an error with a traceback
+    assert any(r.levelno == logging.ERROR and r.exc_info for r in caplog.records)
+    caplog.clear()
+    _never_retrieved(exc, quiet=True)
+    assert not [r for r in caplog.records if r.levelno >= logging.WARNING]
+    assert any("closed connection was dropped" in r.getMessage() for r in caplog.records)
+
+
+def test_other_never_retrieved_errors_still_reach_the_log(caplog):
+    _never_retrieved(ValueError("a real bug"), quiet=True)
+    errors = [r for r in caplog.records if r.levelno == logging.ERROR]
+    assert errors and "never retrieved" in errors[0].getMessage()
+    assert isinstance(errors[0].exc_info[1], ValueError)
