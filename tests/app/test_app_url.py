@@ -151,3 +151,24 @@ def test_the_served_location_cleans_up_after_the_page_has_loaded():
     assert "other" not in query  # Panel could not read it
     chain.lambda_m = 1.3
     assert dict(parse_qsl(loc.search[1:]))["lambda_m"] == "1.3"
+
+
+def test_the_new_address_is_written_with_the_query_when_the_browser_has_said_its_own():
+    """The browser sets href after every new query; given it first, it has nothing to
+    send. Until the browser has said where it is, only the query is written."""
+    muscle, chain = Muscle(), Chain(lambda_m=1.2)
+    loc = Location(pathname="/app", search="", hash="")
+    urlstate.write(loc, muscle, chain)
+    assert loc.href == "" and "lambda_m=1.2" in loc.search
+    with urlstate_edit(loc):
+        loc.href = "https://lab.example.org:8443/app" + loc.search
+    chain.lambda_m = 0.95
+    urlstate.write(loc, muscle, chain)
+    assert loc.search.startswith("?lambda_m=0.95&")
+    assert loc.href == "https://lab.example.org:8443/app" + loc.search
+
+
+def urlstate_edit(loc):
+    from panel.util import edit_readonly
+
+    return edit_readonly(loc)

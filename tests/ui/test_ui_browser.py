@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import re
 
 import pytest
@@ -286,4 +287,27 @@ def test_the_plots_keep_their_frames_when_the_settings_change(page, server):
         )
         page.wait_for_timeout(300)  # a relayout follows the paint
         assert page.evaluate(FRAMES) == first, value
+    assert page.console_errors == []
+
+
+def test_an_answer_is_not_echoed_back_and_the_address_follows(page, server):
+    """After a typed lambda_M the page sends the value only: the server told it the new
+    address first, so Panel's Location finds its href unchanged (before: an href message
+    per answer, 4.7 ms of server CPU each). The address bar still follows."""
+    sent = []
+    page.on("websocket", lambda ws: ws.on("framesent", lambda f: sent.append(f)))
+    open_page(page, server)
+    page.wait_for_timeout(1500)
+    for value in ("1.2", "0.95"):
+        sent.clear()
+        type_into(page, "lambda_m", value)
+        page.wait_for_function(f"() => window.location.search.includes('lambda_m={value}')")
+        page.wait_for_timeout(1500)  # the browser's echo came within 0.1 s of the answer
+        attrs = [
+            e.get("attr")
+            for f in sent
+            if isinstance(f, str) and f.startswith('{"events"')
+            for e in json.loads(f)["events"]
+        ]
+        assert attrs == ["value"], (value, attrs)
     assert page.console_errors == []
