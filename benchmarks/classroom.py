@@ -18,7 +18,12 @@ Client. :class:`LightSession` speaks the Bokeh server protocol over a websocket 
 BokehJS does (GET the page, take the session token, open ``/ws``, PULL-DOC, announce
 ``document_ready``, send PATCH-DOC value changes), without decoding the document: it
 counts bytes, and finds the sliders it moves by decoding only their own attribute
-objects (``json.raw_decode`` at their position). An update is answered when a server
+objects (``json.raw_decode`` at their position). It also plays Panel's LocationView: at
+``document_ready`` it sends the address it was opened at (href, hostname, protocol,
+port, where they differ from the document's), and when a patch sets the Location's
+query it sets href to the address ``pushState`` would give, sending it if it differs
+from the href it holds (a browser sends that change after every answer unless the
+server has set it first). An update is answered when a server
 patch carries the status panel's ``data-verdict`` (the dashboard rewrites it when a
 result is shown); it has *settled* when the server has then been quiet for 0.3 s. A
 move sends ``value`` and ``value_throttled`` in one message, as a browser does at the end
@@ -69,6 +74,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+from urllib.parse import urlsplit
 
 import numpy as np
 import psutil
@@ -86,6 +92,7 @@ MINIMAL_APP = HERE / "classroom_minimal_app.py"
 MB = 1024 * 1024
 _TOKEN = re.compile(r'"token":"([^"]+)"')
 _SLIDER = re.compile(r'"name":"Slider","id":"([^"]+)","attributes":')
+_LOCATION = re.compile(r'"name":"panel.models.location.Location","id":"([^"]+)","attributes":')
 _VERDICT = "data-verdict"
 
 
@@ -285,6 +292,9 @@ class LightSession:
         self._ws: Any = None
         self._inbox: asyncio.Queue[tuple[float, int, bool]] = asyncio.Queue()
         self._reader: asyncio.Task[None] | None = None
+        self._location: dict[str, str] = {}  # the Location model's id and address parts
+        #: href messages sent back, as a browser's LocationView does
+        self.echoes = 0
 
     async def _message(self) -> tuple[dict[str, Any], str, int]:
         """One Bokeh message: (header, content text, bytes on the wire)."""
@@ -344,9 +354,53 @@ class LightSession:
             )
         self._reader = asyncio.create_task(self._read_loop())
         ready = {"type": "event", "name": "document_ready", "values": {}}
-        event = {"kind": "MessageSent", "msg_type": "bokeh_event", "msg_data": ready}
-        await self._send("PATCH-DOC", {"events": [event]})
+        events = [{"kind": "MessageSent", "msg_type": "bokeh_event", "msg_data": ready}]
+        events += self._location_opened(content, dec)
+        await self._send("PATCH-DOC", {"events": events})
         self.open_seconds = time.perf_counter() - t0
+
+    def _location_opened(self, content: str, dec: json.JSONDecoder) -> list[dict[str, Any]]:
+        """The Location's state, and the changes a browser sends when its view starts
+        (the address it was opened at, where it differs from the document's)."""
+        m = _LOCATION.search(content)
+        if m is None:
+            return []
+        attrs, _ = dec.raw_decode(content, m.end())
+        parts = urlsplit(self.base + self.app_path + self.query)
+        shown = {
+            "href": parts.geturl(),
+            "hostname": parts.hostname or "",
+            "protocol": parts.scheme + ":",
+            "port": str(parts.port or ""),
+        }
+        loc = {k: str(attrs.get(k, "")) for k in ("href", "pathname", "search", "hash")}
+        loc["id"], loc["origin"] = m[1], f"{parts.scheme}://{parts.netloc}"
+        self._location = loc
+        changed = {k: v for k, v in shown.items() if str(attrs.get(k, "")) != v}
+        loc["href"] = shown["href"]
+        return [
+            {"kind": "ModelChanged", "model": {"id": m[1]}, "attr": k, "new": v}
+            for k, v in changed.items()
+        ]
+
+    async def _follow_location(self, content: str) -> None:
+        """A patch's Location changes, applied in order as BokehJS does; a new query is
+        followed by LocationView's ``pushState`` and its href, sent if it changed."""
+        loc = self._location
+        for e in json.loads(content).get("events", []):
+            if e.get("kind") != "ModelChanged" or e.get("model", {}).get("id") != loc["id"]:
+                continue
+            attr = e.get("attr")
+            if attr in ("href", "pathname", "search", "hash"):
+                loc[attr] = str(e.get("new") or "")
+            if attr in ("pathname", "search", "hash"):
+                href = loc["origin"] + loc["pathname"] + loc["search"] + loc["hash"]
+                if href != loc["href"]:
+                    loc["href"] = href
+                    self.echoes += 1
+                    echo = {"kind": "ModelChanged", "model": {"id": loc["id"]}}
+                    echo |= {"attr": "href", "new": href}
+                    await self._send("PATCH-DOC", {"events": [echo]})
 
     async def _read_loop(self) -> None:
         with contextlib.suppress(ConnectionError, asyncio.CancelledError, Exception):
@@ -354,6 +408,8 @@ class LightSession:
                 header, content, size = await self._message()
                 if header["msgtype"] == "PATCH-DOC":
                     self._inbox.put_nowait((time.perf_counter(), size, _VERDICT in content))
+                    if self._location and self._location["id"] in content:
+                        await self._follow_location(content)
 
     def slider(self, start: float, end: float) -> Slider:
         """The slider spanning [start, end] (lambda_M: 0.5-1.7, chi_BM: 0-0.01, N: 3-1000)."""
@@ -594,6 +650,7 @@ async def scenario_rate(
         "server_cpu_percent": _r(100 * cpu / wall, 1),
         "load_average": [round(x, 2) for x in psutil.getloadavg()],
         "latency_s": stats([u.latency for u in done]),
+        "href_echoes_per_update": _r(sum(c.echoes for c in clients) / n, 2),
     }
 
 
