@@ -293,6 +293,7 @@ class LightSession:
         self._inbox: asyncio.Queue[tuple[float, int, bool]] = asyncio.Queue()
         self._reader: asyncio.Task[None] | None = None
         self._location: dict[str, str] = {}  # the Location model's id and address parts
+        self._sending = asyncio.Lock()
         #: href messages sent back, as a browser's LocationView does
         self.echoes = 0
 
@@ -311,8 +312,9 @@ class LightSession:
 
     async def _send(self, msgtype: str, content: dict[str, Any]) -> None:
         header = json.dumps({"msgid": uuid.uuid4().hex, "msgtype": msgtype})
-        for frame in (header, "{}", json.dumps(content)):
-            await self._ws.write_message(frame)
+        async with self._sending:  # a move and an href echo must not interleave frames
+            for frame in (header, "{}", json.dumps(content)):
+                await self._ws.write_message(frame)
 
     async def open(self, timeout: float = 300.0) -> None:
         from tornado.httpclient import AsyncHTTPClient, HTTPRequest
