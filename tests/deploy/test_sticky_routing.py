@@ -121,6 +121,9 @@ def _run_pages(nginx_bin, tmp, front, servers, hash_line=None):
     time.sleep(0.5)  # the last log lines
     built = [_launches(s.log()) - b for s, b in zip(servers, before, strict=True)]
     print(f"{hash_line or 'route cookie'}: {PAGES} pages, documents built per process {built}")
+    # nginx marks a server down for 10 s after one failed request and hashes to the other:
+    # its log says why, if all pages went to one process (it did once in CI, [0, 12])
+    print("nginx error.log:", (tmp / "error.log").read_text()[-2000:] or "(empty)")
     return built
 
 
@@ -131,7 +134,7 @@ def test_the_documented_config_builds_each_page_once_and_spreads_browsers(
     front, servers = two_servers
     built = _run_pages(nginx_bin, tmp_path, front, servers)
     assert sum(built) == PAGES, f"{built}: a websocket reached the other process"
-    assert min(built) >= 1, f"{built}: every browser on one process"
+    assert min(built) >= 1, f"{built}: every browser on one process (stdout: nginx's log)"
 
 
 @pytest.mark.timeout(600)
