@@ -26,6 +26,7 @@ def states(ode, rng, count):
         yield y
 
 
+@pytest.mark.parametrize("part", ["rhs", "jac_banded"])
 @pytest.mark.parametrize("segments", [3, 4, 17, 200])
 @pytest.mark.parametrize(
     "settings",
@@ -36,37 +37,19 @@ def states(ode, rng, count):
         {"activation": 0.4, "chi_bm": 0.01},
     ],
 )
-def test_compiled_rhs_equals_the_numpy_definition(segments, settings):
+def test_compiled_kernels_equal_the_numpy_definition(part, segments, settings):
+    """The right-hand side and the banded Jacobian, at states that reach every piece of
+    F_A, F_V, F_P and F_NH (l < 1 and l >= 1)."""
     chain = Chain(Muscle(**settings), segments=segments, lambda_m=1.1)
     fast, ref = ChainODE(chain), ChainODE(chain, compiled=False)
-    assert fast._compiled is not None and ref._compiled is None
+    assert fast._compiled is not None and fast._slopes is not None
+    assert ref._compiled is None and ref._slopes is None
     rng = np.random.default_rng(segments)
     for y in states(ref, rng, 20):
-        want = ref.rhs(0.0, y)
+        want = getattr(ref, part)(0.0, y)
         scale = np.abs(want).max()
-        np.testing.assert_allclose(fast.rhs(0.0, y), want, rtol=1e-12, atol=1e-13 * scale)
-
-
-@pytest.mark.parametrize("segments", [3, 17, 200])
-@pytest.mark.parametrize(
-    "settings",
-    [
-        {},
-        {"chi_bm": 0.0015},
-        {"chi_bm": 0.3, "kappa_ratio": 12.0, "nu": 0.3, "lame": "standard"},
-        {"activation": 0.4, "chi_bm": 0.01},
-    ],
-)
-def test_compiled_jacobian_equals_the_numpy_definition(segments, settings):
-    """Every stretch and rate piece of F_A, F_V, F_P and F_NH (l < 1 and l >= 1)."""
-    chain = Chain(Muscle(**settings), segments=segments, lambda_m=1.1)
-    fast, ref = ChainODE(chain), ChainODE(chain, compiled=False)
-    assert fast._slopes is not None and ref._slopes is None
-    rng = np.random.default_rng(segments + 1)
-    for y in states(ref, rng, 20):
-        want = ref.jac_banded(0.0, y)
-        scale = np.abs(want).max()
-        np.testing.assert_allclose(fast.jac_banded(0.0, y), want, rtol=1e-12, atol=1e-13 * scale)
+        got = getattr(fast, part)(0.0, y)
+        np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-13 * scale)
 
 
 def test_a_nan_state_gives_nan_where_it_reaches():

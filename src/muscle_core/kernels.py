@@ -65,7 +65,18 @@ def _piece_py(table, x):  # pragma: no cover - compiled by numba
     return v
 
 
-_piece = _piece_py  # compiled by _compiled(), before the kernels, which call it
+def _segment_py(y, i, nodes, lambda_m):  # pragma: no cover - compiled by numba
+    """(stretch, strain rate) of segment i, between nodes i-1 and i (0 and N fixed)."""
+    x_left = y[2 * i - 2] if i > 0 else 0.0
+    w_left = y[2 * i - 1] if i > 0 else 0.0
+    x_right = y[2 * i] if i < nodes else 0.0
+    w_right = y[2 * i + 1] if i < nodes else 0.0
+    return x_right - x_left + lambda_m, w_right - w_left
+
+
+# compiled by _compiled(), before the kernels, which call them
+_piece = _piece_py
+_segment = _segment_py
 
 
 def _rhs_py(y, out, p, fa, fv, fp):  # pragma: no cover - compiled by numba
@@ -81,12 +92,7 @@ def _rhs_py(y, out, p, fa, fv, fp):  # pragma: no cover - compiled by numba
     nh_k, nh_mu, nh_la = p[7], p[8], p[9]
     f_prev = 0.0
     for i in range(nodes + 1):
-        x_left = y[2 * i - 2] if i > 0 else 0.0
-        w_left = y[2 * i - 1] if i > 0 else 0.0
-        x_right = y[2 * i] if i < nodes else 0.0
-        w_right = y[2 * i + 1] if i < nodes else 0.0
-        lam = x_right - x_left + lambda_m
-        e = w_right - w_left
+        lam, e = _segment(y, i, nodes, lambda_m)
         if lam != lam or e != e:
             f = math.nan
         else:
@@ -120,12 +126,7 @@ def _slopes_py(y, k, c, p, fa, fv, fp, dfv, dfp):  # pragma: no cover - compiled
     fa_lo, fa_hi = p[5], p[6]
     nh_k, nh_mu, nh_la = p[7], p[8], p[9]
     for i in range(nodes + 1):
-        x_left = y[2 * i - 2] if i > 0 else 0.0
-        w_left = y[2 * i - 1] if i > 0 else 0.0
-        x_right = y[2 * i] if i < nodes else 0.0
-        w_right = y[2 * i + 1] if i < nodes else 0.0
-        lam = x_right - x_left + lambda_m
-        e = w_right - w_left
+        lam, e = _segment(y, i, nodes, lambda_m)
         # NaN (CVODE's failure mode) propagates as in numpy: no test for it here
         fa_v = 0.0
         fa_d = 0.0
@@ -174,13 +175,15 @@ def _compiled() -> _Kernels | None:
         import numba
     except ImportError:
         return None
-    global _piece
+    global _piece, _segment
     try:
         try:
             _piece = numba.njit(cache=True, nogil=True, inline="always")(_piece_py)
+            _segment = numba.njit(cache=True, nogil=True, inline="always")(_segment_py)
             kernel = _Kernels(*(numba.njit(cache=True, nogil=True)(f) for f in _PY))
         except RuntimeError:  # numba found no writable cache directory
             _piece = numba.njit(nogil=True, inline="always")(_piece_py)
+            _segment = numba.njit(nogil=True, inline="always")(_segment_py)
             kernel = _Kernels(*(numba.njit(nogil=True)(f) for f in _PY))
         _first_call(kernel)
     except Exception as exc:  # a broken numba or LLVM must not stop a run
