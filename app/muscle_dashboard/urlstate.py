@@ -172,8 +172,12 @@ def write(location: Any, muscle: Muscle, chain: Chain) -> None:
 
 def _address(href: str, pathname: str, search: str, fragment: str) -> str | None:
     """The address the browser shows after ``pushState(pathname + search + fragment)``,
-    from its current ``href``; None if ``href`` is not a full address."""
-    parts = urlsplit(href)
+    from its current ``href``; None if ``href`` is not a full address (then the browser
+    sends its address itself, as before)."""
+    try:
+        parts = urlsplit(href)  # the client's text: it may be anything
+    except ValueError:  # e.g. "http://[::1/app" (an unclosed IPv6 host)
+        return None
     if not parts.scheme or not parts.netloc or not pathname.startswith("/"):
         return None
     return f"{parts.scheme}://{parts.netloc}{pathname}{search}{fragment}"

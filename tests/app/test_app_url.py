@@ -166,6 +166,13 @@ def test_the_new_address_is_written_with_the_query_when_the_browser_has_said_its
     urlstate.write(loc, muscle, chain)
     assert loc.search.startswith("?lambda_m=0.95&")
     assert loc.href == "https://lab.example.org:8443/app" + loc.search
+    # what a client sent as its address is only a hint: nonsense writes the query alone
+    for sent in ("http://[::1/app", "javascript:alert(1)", "/app", "x" * 10_000):
+        with urlstate_edit(loc):
+            loc.href = sent
+        chain.lambda_m += 0.01
+        urlstate.write(loc, muscle, chain)
+        assert loc.href == sent and f"lambda_m={chain.lambda_m}" in loc.search
 
 
 def urlstate_edit(loc):
