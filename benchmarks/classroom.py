@@ -542,17 +542,22 @@ async def scenario_updates(server: Server, moves: int, seed: int) -> dict[str, A
         await asyncio.sleep(1.5)  # a first page of other settings computes after opening
         idle = server.idle_rate(1.0)
         slider = s.slider(*span)
-        ups, cpus = [], []
+        ups, cpus, parts = [], [], []
         seen = {slider.value}  # every move a setting the server has not computed
         for _ in range(moves):
-            c0 = server.cpu()
+            c0 = server.cpu_split()
             value = on_grid(slider, rng, lambda v, seen=seen: v not in seen)
             seen.add(value)
             up = await s.move(slider, value)
             dt = time.perf_counter() - up.sent
-            cpus.append(server.cpu() - c0 - idle * dt)
+            c1 = server.cpu_split()
+            cpus.append(sum(c1) - sum(c0) - idle * dt)
+            parts.append((c1[0] - c0[0], c1[1] - c0[1]))
             ups.append(up)
         cases[label] = _update_summary(ups, cpus)
+        # where it goes (idle not subtracted): the server process, the compute workers
+        cases[label]["server_process_ms_p50"] = _r(1e3 * statistics.median(p[0] for p in parts), 2)
+        cases[label]["workers_ms_p50"] = _r(1e3 * statistics.median(p[1] for p in parts), 2)
         await s.close()
     if server.name != "minimal":
         # a move of N: 17 -> 1000 and back, alternately

@@ -5,7 +5,9 @@ of 5 x 2000 calls each) and one
 dashboard run (``simulate`` with the defaults, lambda_M = 1.15: a split; median of
 ``--repeats``), with ``ChainODE(compiled=True)`` and with the numpy path (the peer). Also
 the first call in a fresh process: compiling, with numba's on-disk cache in place, and on
-the numpy path (what numba's import and cache cost a short CLI run).
+the numpy path (what numba's import and cache cost a short CLI run). And a muscle's dips
+(``Muscle.dips``: a scan and a bisection of the static slope, what a chi_BM move of the
+dashboard computes anew) with the compiled static slope and with numpy's (median of 50).
 
     python benchmarks/kernels.py [--segments 17 200 1000] [--repeats 9]
 """
@@ -28,6 +30,7 @@ _common.limit_blas_threads()
 import numpy as np  # noqa: E402
 
 import muscle_core.chain as chain_mod  # noqa: E402
+import muscle_core.muscle as muscle_mod  # noqa: E402
 from muscle_core import Chain, Muscle, kernels, simulate  # noqa: E402
 from muscle_core.chain import ChainODE  # noqa: E402
 
@@ -58,6 +61,18 @@ def per_run(segments: int, compiled: bool, repeats: int) -> float:
         return statistics.median(_common.timed_runs(lambda: simulate(chain), repeats))
     finally:
         chain_mod.ChainODE = orig  # type: ignore[misc]
+
+
+def dips_time(chi_bm: float, compiled: bool) -> float:
+    """Median s of ``Muscle(chi_bm=chi_bm).dips()``; the numpy static slope unless compiled."""
+    muscle = Muscle(chi_bm=chi_bm)
+    orig = muscle_mod.static_slope
+    if not compiled:
+        muscle_mod.static_slope = lambda _m: None  # type: ignore[assignment]
+    try:
+        return statistics.median(_common.timed_runs(muscle.dips, 50))
+    finally:
+        muscle_mod.static_slope = orig
 
 
 def first_call(cache_dir: str | None) -> float:
@@ -107,6 +122,13 @@ def main() -> int:
                 f"{r['run_numpy_ms'] / r['run_compiled_ms']:.1f}x",
             ]
         )
+    dips = {
+        f"chi_bm={chi}": {
+            "numpy_ms": 1e3 * dips_time(chi, False),
+            "compiled_ms": 1e3 * dips_time(chi, True),
+        }
+        for chi in (0.0, 0.004)
+    }
     with tempfile.TemporaryDirectory() as tmp:
         cold = first_call(tmp)  # an empty cache: compiles and fills it
         warm = statistics.median(first_call(tmp) for _ in range(3))
@@ -117,6 +139,11 @@ def main() -> int:
         f"fresh process, import + first run: {cold:.2f} s compiling, {warm:.2f} s from "
         f"numba's cache, {plain:.2f} s on the numpy path"
     )
+    for name, d in dips.items():
+        print(
+            f"Muscle({name}).dips(): {d['numpy_ms']:.2f} ms numpy, "
+            f"{d['compiled_ms']:.2f} ms compiled"
+        )
     print(f"load average: before {load0}, after {_common.load_average()}")
     path = _common.write_json(
         "kernels",
@@ -125,6 +152,7 @@ def main() -> int:
             "load_before": load0,
             "load_after": _common.load_average(),
             "results": results,
+            "dips": dips,
             "first_call_s": {"compiling": cold, "from_cache": warm, "numpy_path": plain},
             "when": time.strftime("%Y-%m-%d %H:%M:%S"),
         },

@@ -11,6 +11,7 @@ import pytest
 import muscle_core.chain as chain_mod
 from muscle_core import Chain, Muscle, kernels, simulate
 from muscle_core.chain import ChainODE
+from muscle_core.muscle import HillForce
 
 pytestmark = pytest.mark.skipif(not kernels.enabled(), reason="numba not available")
 
@@ -26,17 +27,17 @@ def states(ode, rng, count):
         yield y
 
 
+SETTINGS = [
+    {},
+    {"chi_bm": 0.0015},
+    {"chi_bm": 0.3, "kappa_ratio": 12.0, "nu": 0.3, "lame": "standard"},
+    {"activation": 0.4, "chi_bm": 0.01},
+]
+
+
 @pytest.mark.parametrize("part", ["rhs", "jac_banded"])
 @pytest.mark.parametrize("segments", [3, 4, 17, 200])
-@pytest.mark.parametrize(
-    "settings",
-    [
-        {},
-        {"chi_bm": 0.0015},
-        {"chi_bm": 0.3, "kappa_ratio": 12.0, "nu": 0.3, "lame": "standard"},
-        {"activation": 0.4, "chi_bm": 0.01},
-    ],
-)
+@pytest.mark.parametrize("settings", SETTINGS)
 def test_compiled_kernels_equal_the_numpy_definition(part, segments, settings):
     """The right-hand side and the banded Jacobian, at states that reach every piece of
     F_A, F_V, F_P and F_NH (l < 1 and l >= 1)."""
@@ -50,6 +51,20 @@ def test_compiled_kernels_equal_the_numpy_definition(part, segments, settings):
         scale = np.abs(want).max()
         got = getattr(fast, part)(0.0, y)
         np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-13 * scale)
+
+
+@pytest.mark.parametrize("settings", SETTINGS)
+def test_the_compiled_static_slope_equals_the_numpy_definition(settings):
+    """dF/dl (l, 0) / F0 across every piece of F_A, F_P and F_NH, outside F_A's domain too,
+    for an array and for a scalar (the dips' scan and bisection call it both ways)."""
+    muscle = Muscle(**settings)
+    fast = kernels.static_slope(muscle)
+    assert fast is not None
+    x = np.linspace(0.3, 1.9, 4001)
+    want = HillForce(muscle).with_slopes(x, np.zeros_like(x))[1]
+    np.testing.assert_allclose(fast(x), want, rtol=1e-12, atol=1e-13 * np.abs(want).max())
+    one = HillForce(muscle).with_slopes(np.array(1.2), np.array(0.0))[1]
+    assert np.shape(fast(1.2)) == () and fast(1.2) == pytest.approx(float(one), rel=1e-12)
 
 
 def test_a_nan_state_gives_nan_where_it_reaches():
@@ -71,6 +86,7 @@ def test_a_nan_state_gives_nan_where_it_reaches():
 def test_other_families_keep_the_numpy_path(curves):
     ode = ChainODE(Chain(Muscle(curves=curves), segments=5))
     assert ode._compiled is None and ode._slopes is None
+    assert kernels.static_slope(Muscle(curves=curves)) is None
 
 
 def test_a_run_is_the_same_either_way(monkeypatch):

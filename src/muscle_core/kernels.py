@@ -9,6 +9,8 @@ Neo-Hookean base material, :func:`chain_rhs` evaluates the same formulas in one 
 loop over the segments, and :func:`chain_slopes` the segments' dF/dl and dF/de that the
 banded Jacobian is made of (numpy's ``force_and_slopes`` takes about 117 us a call at
 N = 17, called 20-50 times a run).
+:func:`static_slope` is the static slope dF/dl (l, 0) at any stretches, the function
+whose sign changes are a muscle's dips (:meth:`~muscle_core.muscle.Muscle.dips`).
 
 The numpy path (:class:`~muscle_core.muscle.HillForce`) stays the definition and the
 fallback: for the other curve families, where numba is missing, and with
@@ -28,14 +30,14 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from .curves import PiecewisePolynomial, SFUActiveForceLength
 
 if TYPE_CHECKING:
     from .muscle import Muscle
 
-__all__ = ["chain_rhs", "chain_slopes", "enabled", "warm"]
+__all__ = ["chain_rhs", "chain_slopes", "enabled", "static_slope", "warm"]
 
 Array = NDArray[np.float64]
 RHS = Callable[[Array, Array], None]
@@ -114,43 +116,60 @@ def _rhs_py(y, out, p, fa, fv, fp):  # pragma: no cover - compiled by numba
         f_prev = f
 
 
-def _slopes_py(y, k, c, p, fa, fv, fp, dfv, dfp):  # pragma: no cover - compiled by numba
-    """g dF/dl and g dF/de / F0 of every segment (eq. force_hill_plus_bm differentiated, as
-    :func:`~muscle_core.muscle.force_and_slopes`), into ``k`` and ``c`` (length N):
+def _slopes_at_py(lam, e, p, fa, fv, dfv, dfp):  # pragma: no cover - compiled by numba
+    """(dF/dl, dF/de) / F0 of one segment at stretch ``lam`` and strain rate ``e`` (eq.
+    force_hill_plus_bm differentiated, as :func:`~muscle_core.muscle.force_and_slopes`):
 
         K = (1 - chi) [a F_A'(l) F_V(e) + F_P'(l)] + chi F_NH'(l),   C = (1 - chi) a F_A(l) F_V'(e).
     """
-    nodes = y.size // 2
-    lambda_m, gain = p[0], p[2]
     chi, activation = p[3], p[4]
     fa_lo, fa_hi = p[5], p[6]
     nh_k, nh_mu, nh_la = p[7], p[8], p[9]
+    # NaN (CVODE's failure mode) propagates as in numpy: no test for it here
+    fa_v = 0.0
+    fa_d = 0.0
+    if fa_lo <= lam <= fa_hi:
+        for j in range(fa.shape[1]):
+            phase = fa[1, j] * lam + fa[2, j]
+            fa_v += fa[0, j] * math.sin(phase)
+            fa_d += fa[0, j] * fa[1, j] * math.cos(phase)
+    kk = activation * fa_d * _piece(fv, e) + _piece(dfp, lam)
+    cc = activation * fa_v * _piece(dfv, e)
+    if chi != 0.0:
+        nh_d = 0.0
+        if lam >= 1.0:
+            nh_d = nh_k * (nh_mu + (nh_la - nh_la * math.log(lam) + nh_mu) / (lam * lam))
+        kk = kk * (1.0 - chi) + chi * nh_d
+        cc *= 1.0 - chi
+    return kk, cc
+
+
+# compiled by _compiled(), before the kernels that call it
+_slopes_at = _slopes_at_py
+
+
+def _slopes_py(y, k, c, p, fa, fv, fp, dfv, dfp):  # pragma: no cover - compiled by numba
+    """g dF/dl / F0 and g dF/de / F0 of every segment (:func:`_slopes_at`) at the scaled
+    chain state ``y``, into ``k`` and ``c`` (length N)."""
+    nodes = y.size // 2
+    lambda_m, gain = p[0], p[2]
     for i in range(nodes + 1):
         lam, e = _segment(y, i, nodes, lambda_m)
-        # NaN (CVODE's failure mode) propagates as in numpy: no test for it here
-        fa_v = 0.0
-        fa_d = 0.0
-        if fa_lo <= lam <= fa_hi:
-            for j in range(fa.shape[1]):
-                phase = fa[1, j] * lam + fa[2, j]
-                fa_v += fa[0, j] * math.sin(phase)
-                fa_d += fa[0, j] * fa[1, j] * math.cos(phase)
-        fv_v = _piece(fv, e)
-        kk = activation * fa_d * fv_v + _piece(dfp, lam)
-        cc = activation * fa_v * _piece(dfv, e)
-        if chi != 0.0:
-            nh_d = 0.0
-            if lam >= 1.0:
-                nh_d = nh_k * (nh_mu + (nh_la - nh_la * math.log(lam) + nh_mu) / (lam * lam))
-            kk = kk * (1.0 - chi) + chi * nh_d
-            cc *= 1.0 - chi
+        kk, cc = _slopes_at(lam, e, p, fa, fv, dfv, dfp)
         k[i] = gain * kk
         c[i] = gain * cc
+
+
+def _static_slope_py(x, out, p, fa, fv, fp, dfv, dfp):  # pragma: no cover - compiled by numba
+    """dF/dl (l, 0) / F0 at every stretch l of ``x``, into ``out`` (:func:`_slopes_at`)."""
+    for i in range(x.size):
+        out[i] = _slopes_at(x[i], 0.0, p, fa, fv, dfv, dfp)[0]
 
 
 class _Kernels(NamedTuple):
     rhs: Callable[..., None]
     slopes: Callable[..., None]
+    static_slope: Callable[..., None]
 
 
 def enabled() -> bool:
@@ -175,15 +194,17 @@ def _compiled() -> _Kernels | None:
         import numba
     except ImportError:
         return None
-    global _piece, _segment
+    global _piece, _segment, _slopes_at
     try:
         try:
             _piece = numba.njit(cache=True, nogil=True, inline="always")(_piece_py)
             _segment = numba.njit(cache=True, nogil=True, inline="always")(_segment_py)
+            _slopes_at = numba.njit(cache=True, nogil=True, inline="always")(_slopes_at_py)
             kernel = _Kernels(*(numba.njit(cache=True, nogil=True)(f) for f in _PY))
         except RuntimeError:  # numba found no writable cache directory
             _piece = numba.njit(nogil=True, inline="always")(_piece_py)
             _segment = numba.njit(nogil=True, inline="always")(_segment_py)
+            _slopes_at = numba.njit(nogil=True, inline="always")(_slopes_at_py)
             kernel = _Kernels(*(numba.njit(nogil=True)(f) for f in _PY))
         _first_call(kernel)
     except Exception as exc:  # a broken numba or LLVM must not stop a run
@@ -197,7 +218,7 @@ def _compiled() -> _Kernels | None:
     return kernel
 
 
-_PY = (_rhs_py, _slopes_py)
+_PY = (_rhs_py, _slopes_py, _static_slope_py)
 
 
 def _first_call(kernel: _Kernels) -> None:
@@ -208,6 +229,7 @@ def _first_call(kernel: _Kernels) -> None:
     y.flags.writeable = False
     kernel.rhs(y, np.empty(4), *args)
     kernel.slopes(y, np.empty(3), np.empty(3), *args, *_derivatives(Muscle()))
+    kernel.static_slope(np.ones(2), np.empty(2), *args, *_derivatives(Muscle()))
 
 
 def _arguments(muscle: Muscle, lambda_m: float, eps0: float, gain: float) -> tuple[Array, ...]:
@@ -281,3 +303,22 @@ def chain_slopes(muscle: Muscle, lambda_m: float, gain: float) -> Slopes | None:
         f(y, k, c, *args)
 
     return slopes
+
+
+def static_slope(muscle: Muscle) -> Callable[[ArrayLike], Array] | None:
+    """``x -> dF/dl (x, 0) / F0`` of this muscle compiled (the numpy definition is
+    :meth:`~muscle_core.muscle.Muscle.static_slope`'s fallback), or None where
+    :func:`chain_rhs` does not apply. The dips' scan and bisection call it about 30 times
+    (muscle.negative_intervals), where numpy's per-call overhead is most of the cost."""
+    kernel = _compiled()
+    if kernel is None or not _applies(muscle):
+        return None
+    f, args = kernel.static_slope, (*_arguments(muscle, 0.0, 1.0, 1.0), *_derivatives(muscle))
+
+    def slope(x: ArrayLike) -> Array:
+        lam = np.array(x, dtype=float, order="C")  # a copy: numba writes into out only
+        out = np.empty_like(lam)
+        f(lam.reshape(-1), out.reshape(-1), *args)
+        return out
+
+    return slope

@@ -22,6 +22,7 @@ import param
 from numpy.typing import ArrayLike, NDArray
 
 from .curves import FAMILIES, CurveFamily, StackedPiecewise, get_family
+from .kernels import static_slope
 from .material import LAME_CONVENTIONS, NeoHookean
 
 __all__ = [
@@ -162,7 +163,14 @@ class Muscle(param.Parameterized):
 
     # ---- dips and the critical base-material fraction -----------------------------------
     def static_slope(self) -> Callable[[ArrayLike], Array]:
-        """x -> dF/dl (x, 0) / F0, bound once to this setting (for scans and root finding)."""
+        """x -> dF/dl (x, 0) / F0, bound once to this setting (for scans and root finding).
+
+        Compiled for the sfu curves (:func:`.kernels.static_slope`, equal to this numpy
+        definition to rounding); the numpy path for the other families and without numba.
+        """
+        compiled = static_slope(self)
+        if compiled is not None:
+            return compiled
         hill = HillForce(self)
 
         def slope(x: ArrayLike) -> Array:
