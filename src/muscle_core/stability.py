@@ -120,14 +120,17 @@ def mode_numbers(segments: int) -> NDArray[np.float64]:
     return 4.0 * np.sin(k * np.pi / (2.0 * segments)) ** 2
 
 
-def undamped_spectrum(chain: Chain, *, as_printed: bool = False) -> Complex:
+def undamped_spectrum(
+    chain: Chain, *, as_printed: bool = False, coefficients: LinearCoefficients | None = None
+) -> Complex:
     """The paper's spectrum (c = 0): 2(N-1) eigenvalues, 1/s.
 
     ``as_printed=True`` returns the formula exactly as the appendix prints it,
     omega_k = +- 2 (N-1)/(l_s m) K sin(k pi / 2N) (times i if K > 0), whose units are
-    not 1/s: kept only to show the erratum.
+    not 1/s: kept only to show the erratum. ``coefficients``: the chain's
+    :func:`linear_coefficients`, if the caller has them (they are most of the cost).
     """
-    lc = linear_coefficients(chain)
+    lc = linear_coefficients(chain) if coefficients is None else coefficients
     s = np.sin(np.arange(1, lc.segments, dtype=float) * np.pi / (2.0 * lc.segments))
     if as_printed:
         mag = 2.0 * abs(lc.stiffness) / (lc.segment_length * lc.node_mass) * s
@@ -153,7 +156,9 @@ KINKED_NOTE = (
 SIDES = ("zero", "shortening", "lengthening")
 
 
-def damped_spectrum(chain: Chain, *, side: str = "zero") -> Complex:
+def damped_spectrum(
+    chain: Chain, *, side: str = "zero", coefficients: LinearCoefficients | None = None
+) -> Complex:
     """Roots of m_i w^2 + mu_k (c/l_s) w + mu_k (K/l_s) = 0 for every mode: 2(N-1), 1/s.
 
     Uses the cancellation-free form of the quadratic formula: with b = mu_k c / l_s
@@ -161,8 +166,9 @@ def damped_spectrum(chain: Chain, *, side: str = "zero") -> Complex:
     (mu_k K / l_s) / q. At large N the two differ by more than 15 orders of magnitude.
     ``side``: the damping c, one of SIDES; "shortening" and "lengthening" give the
     one-sided spectra of a kinked force-velocity curve (every segment on that side).
+    ``coefficients``: as for :func:`undamped_spectrum`.
     """
-    lc = linear_coefficients(chain)
+    lc = linear_coefficients(chain) if coefficients is None else coefficients
     mu = mode_numbers(lc.segments)
     a = lc.node_mass
     b = mu * _side_damping(lc, side) / lc.segment_length
@@ -411,9 +417,9 @@ def report(chain: Chain) -> StabilityReport:
     ``stable`` follows the damped spectrum (docs/design.md, "Linear stability"); the
     undamped one is the paper's, shown beside it. No simulation is run.
     """
-    damped = damped_spectrum(chain)
-    undamped = undamped_spectrum(chain)
     lc = linear_coefficients(chain)
+    damped = damped_spectrum(chain, coefficients=lc)
+    undamped = undamped_spectrum(chain, coefficients=lc)
     top = damped[np.argmax(damped.real)]
     grow = float(top.real)
     bounds = (grow, grow)

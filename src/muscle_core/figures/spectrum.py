@@ -8,7 +8,13 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..chain import Chain
-from ..stability import StabilityReport, damped_spectrum, report, undamped_spectrum
+from ..stability import (
+    StabilityReport,
+    damped_spectrum,
+    linear_coefficients,
+    report,
+    undamped_spectrum,
+)
 from .spec import (
     Axis,
     FigureSpec,
@@ -146,8 +152,9 @@ def spectrum_data(chain: Chain, rep: StabilityReport | None = None) -> PlotData:
     half-plane Re > 0 is shaded (a static region of the spec); the title has the largest
     real parts.
     """
-    und = undamped_spectrum(chain)
-    dam = damped_spectrum(chain)
+    lc = linear_coefficients(chain)
+    und = undamped_spectrum(chain, coefficients=lc)
+    dam = damped_spectrum(chain, coefficients=lc)
     rep = report(chain) if rep is None else rep
     n_modes = chain.segments - 1
     mode = np.concatenate([np.arange(1, n_modes + 1)] * 2).astype(float)
