@@ -34,9 +34,9 @@ with doc.models.freeze() if doc is not None else nullcontext():
     if doc is not None:
         doc.js_on_event("document_ready", dash.presentation)  # its key (P), page-wide
 if dash.build_live is not None:
-    # the live figures on the loop's next tick: other sessions' messages are handled
-    # between the two halves of this page's build (Dashboard.defer_figures)
-    dash._dispatch(dash.build_live)
+    # the live figures one per turn of the loop, then onto the page: other sessions'
+    # messages are handled between the steps of this page's build (Dashboard.defer_figures)
+    dash.in_turns([dash.build_figure] * dash.LIVE_FIGURES + [dash.build_live])
 server.page_built()
 if doc is not None and doc.session_context is not None:
     doc.on_session_destroyed(server.session_ended)

@@ -69,9 +69,10 @@ class Dashboard:
     ``defer_first``: compute settings that are not cached yet on the executor, after the
     page is drawn (default: when served and an executor is set); False computes them
     before drawing, as the in-process tests do. ``defer_figures`` (default: when served):
-    the three live figures are built when first asked for, which the layout does on the
-    event loop's next tick after the page (``build_live``): a page's build holds the loop
-    in two shorter steps, and other sessions' updates run between them.
+    the three live figures are built when first asked for, which the page does one per
+    turn of the event loop after it is built (:meth:`build_figure`, then the layout's
+    ``build_live``): a page's build holds the loop in five shorter steps, and other
+    sessions' updates run between them.
     """
 
     def __init__(
@@ -151,8 +152,8 @@ class Dashboard:
         )
         self.presets = Presets(self.apply_preset)
         assert first.force_length and first.spectrum and first.result
-        # the three live figures: built at once, or (served) on the tick after the page
-        # (layout.main: build_live), so that the page's build is two shorter steps
+        # the three live figures: built at once, or (served) one per turn of the loop
+        # after the page (build_figure, then layout.main's build_live)
         self._force_length: FigureView | None = None
         self._spectrum: FigureView | None = None
         self._chain_view: ChainView | None = None
@@ -209,26 +210,41 @@ class Dashboard:
             self._chain_view.on_frame.clear()
 
     # ---- the live figures ---------------------------------------------------------------
-    def _build_figures(self) -> None:
-        """(a) force-length, (b) the spectrum and (c) the chain, of what is shown."""
+    #: the live figures that build_figure makes, one a call
+    LIVE_FIGURES = 3
+
+    def build_figure(self) -> bool:
+        """Build the first of the live figures (a) force-length, (b) the spectrum and (c)
+        the chain that is not built yet, of what is shown; False if none was missing.
+        Served, the page builds one per turn of the event loop (app/main.py)."""
         out = self.current
         assert out.force_length and out.spectrum and out.result
-        self._force_length = FigureView(
-            out.force_length, text.FORCE_LENGTH, layout.HEADERS["force_length"]
-        )
-        self._spectrum = FigureView(
-            out.spectrum,
-            text.SPECTRUM,
-            layout.HEADERS["spectrum"],
-            title_chars=layout.SIDE_TITLE_CHARS,
-            title_lines=layout.SIDE_TITLE_LINES,
-            sizing_mode=None,
-            width=layout.SPECTRUM_WIDTH,
-        )
-        self._chain_view = ChainView(
-            out.result, layout.HEADERS["chain"], text.CHAIN, split_at=_split_at(out)
-        )
-        self._chain_view.on_frame.append(self._on_frame)
+        if self._force_length is None:
+            self._force_length = FigureView(
+                out.force_length, text.FORCE_LENGTH, layout.HEADERS["force_length"]
+            )
+        elif self._spectrum is None:
+            self._spectrum = FigureView(
+                out.spectrum,
+                text.SPECTRUM,
+                layout.HEADERS["spectrum"],
+                title_chars=layout.SIDE_TITLE_CHARS,
+                title_lines=layout.SIDE_TITLE_LINES,
+                sizing_mode=None,
+                width=layout.SPECTRUM_WIDTH,
+            )
+        elif self._chain_view is None:
+            self._chain_view = ChainView(
+                out.result, layout.HEADERS["chain"], text.CHAIN, split_at=_split_at(out)
+            )
+            self._chain_view.on_frame.append(self._on_frame)
+        else:
+            return False
+        return True
+
+    def _build_figures(self) -> None:
+        while self.build_figure():
+            pass
 
     @property
     def figures_built(self) -> bool:
@@ -445,6 +461,26 @@ class Dashboard:
             # read and reset without a lock, and a callback added from a thread then can
             # be lost. Not confirmed, not reported upstream.
             self._loop.add_callback(schedule)
+
+    def in_turns(self, steps: list[Callable[[], object]]) -> None:
+        """Run ``steps`` in order, one per turn of the event loop, each under the document
+        lock: the I/O that is ready meanwhile (other sessions' messages) is handled
+        between them (a timer's callback runs after it; a next-tick callback before)."""
+        if not steps:
+            return
+        first, rest = steps[0], steps[1:]
+        if self._loop is None:
+            first()
+            self.in_turns(rest)
+            return
+
+        def step() -> None:
+            first()
+            if rest:
+                assert self._loop is not None
+                self._loop.call_later(0.0, partial(self.in_turns, rest))
+
+        self._dispatch(step)
 
     def _set_busy(self, rid: int) -> None:
         if self._loop is not None:

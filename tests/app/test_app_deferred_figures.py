@@ -1,5 +1,5 @@
-"""Served, a page is built in two steps: without its three live figures, then (on the
-event loop's next tick, app/main.py) with them (Dashboard.defer_figures)."""
+"""Served, a page is built in steps: without its three live figures, then (one per turn
+of the event loop, app/main.py) the figures, then the stage with them (Dashboard.defer_figures)."""
 
 import panel as pn
 from bokeh.document import Document
@@ -83,3 +83,52 @@ def test_the_figures_stay_after_switching_tabs():
     tabs.active = 0
     assert {"view-force_length", "view-spectrum", "view-chain"} <= _plots(doc)
     assert any(_laid_out(r, status) for r in doc.roots)
+
+
+def test_the_figures_are_built_one_a_call_then_none():
+    _doc, dash = _page()
+    made = []
+    for _ in range(Dashboard.LIVE_FIGURES):
+        assert dash.build_figure()
+        made.append(
+            sum(f is not None for f in (dash._force_length, dash._spectrum, dash._chain_view))
+        )
+    assert made == [1, 2, 3] and dash.figures_built
+    assert not dash.build_figure()
+
+
+def test_steps_in_turns_let_ready_io_be_handled_between_them():
+    """A served page's build steps (app/main.py): a socket that became readable during
+    one step is read before the next step runs (a next-tick chain would run it first)."""
+    import socket
+
+    from tornado.ioloop import IOLoop
+
+    _doc, dash = _page()
+    loop = IOLoop()
+    dash._loop = loop
+    reader, writer = socket.socketpair()
+    order = []
+
+    def on_readable(fd, events):
+        reader.recv(1)
+        order.append("io")
+
+    def first():
+        order.append(1)
+        writer.send(b"x")  # another session's message arrives
+
+    def second():
+        order.append(2)
+        loop.add_callback(loop.stop)
+
+    loop.add_handler(reader.fileno(), on_readable, IOLoop.READ)
+    loop.add_callback(lambda: dash.in_turns([first, second]))
+    try:
+        loop.start()
+    finally:
+        loop.remove_handler(reader.fileno())
+        loop.close()
+        reader.close()
+        writer.close()
+    assert order == [1, "io", 2]
