@@ -470,15 +470,19 @@ class Dashboard:
             return
         first, rest = steps[0], steps[1:]
         if self._loop is None:
-            first()
-            self.in_turns(rest)
+            try:
+                first()
+            finally:
+                self.in_turns(rest)
             return
 
         def step() -> None:
-            first()
-            if rest:
-                assert self._loop is not None
-                self._loop.call_later(0.0, partial(self.in_turns, rest))
+            try:
+                first()
+            finally:  # a step that fails (reported by _dispatch) leaves the others to run
+                if rest:
+                    assert self._loop is not None
+                    self._loop.call_later(0.0, partial(self.in_turns, rest))
 
         self._dispatch(step)
 

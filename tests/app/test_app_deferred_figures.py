@@ -132,3 +132,36 @@ def test_steps_in_turns_let_ready_io_be_handled_between_them():
         reader.close()
         writer.close()
     assert order == [1, "io", 2]
+
+
+def test_a_step_that_fails_leaves_the_others_to_run(caplog):
+    """Served, a failing step is reported (Dashboard._dispatch) and the page's later steps,
+    e.g. the stage's fill, still run."""
+    from tornado.ioloop import IOLoop
+
+    _doc, dash = _page()
+    loop = IOLoop()
+    dash._loop = loop
+    ran = []
+
+    def broken():
+        ran.append("broken")
+        raise RuntimeError("a figure could not be built")
+
+    def last():
+        ran.append("last")
+        loop.add_callback(loop.stop)
+
+    def start():
+        try:
+            dash.in_turns([broken, last])
+        except RuntimeError:
+            ran.append("raised")
+
+    loop.add_callback(start)
+    loop.call_later(10.0, loop.stop)  # without the later step, the test ends here
+    try:
+        loop.start()
+    finally:
+        loop.close()
+    assert ran == ["broken", "raised", "last"]
