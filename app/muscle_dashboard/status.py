@@ -163,6 +163,16 @@ def status_html(out: Outcome, *, server_ms: float | None = None) -> str:
             f"{1e3 * float(solver['wall_seconds']):.0f} ms",
         ),
     ]
+    muscle = chain.muscle
+    # the settings answered: two settings can round to the same figures, and a status that
+    # did not change would not say that the page has answered (nor be re-sent at all)
+    rows.append(
+        (
+            "Settings",
+            f'<span class="answered">λ_M = {chain.lambda_m:g}, χ_BM = {muscle.chi_bm:g}, '
+            f"N = {chain.segments}, κ/σ₀ = {muscle.kappa_ratio:g}</span>",
+        )
+    )
     if server_ms is not None:
         rows.append(
             (

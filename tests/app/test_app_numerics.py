@@ -135,3 +135,18 @@ def test_without_damping_the_status_and_the_spectrum_say_neutral(dashboard):
     assert "neutral (no damping)" in _row(shown, "Linear theory (damped)")
     assert 'class="why"' not in shown  # no disagreement claimed with the run
     assert "neutral (no damping)" in dashboard.spectrum.current.title
+
+
+def test_two_settings_that_round_alike_have_different_statuses(dashboard):
+    """At lambda_M = 0.94, chi_BM 0.005 and 0.0059 give the same three-digit figures in
+    every row but the solver's time; the status names the settings it answers, so an
+    answer always changes it (an unchanged status is not even sent to the browser)."""
+    shown = []
+    for chi in (0.005, 0.0059):
+        with dashboard.hold():
+            dashboard.chain.lambda_m = 0.94
+            dashboard.muscle.chi_bm = chi
+        shown.append(dashboard.status.object)
+    rows = [re.sub(r"\d+ ms", "", s) for s in shown]  # the solver's and the update's times
+    assert rows[0] != rows[1]
+    assert _row(shown[1], "Settings") == "λ_M = 0.94, χ_BM = 0.0059, N = 17, κ/σ₀ = 5"
