@@ -27,7 +27,7 @@ import math
 import os
 import warnings
 from collections.abc import Callable
-from typing import TYPE_CHECKING, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -160,7 +160,7 @@ def _slopes_py(y, k, c, p, fa, fv, fp, dfv, dfp):  # pragma: no cover - compiled
         c[i] = gain * cc
 
 
-def _static_slope_py(x, out, p, fa, fv, fp, dfv, dfp):  # pragma: no cover - compiled by numba
+def _static_slope_py(x, out, p, fa, fv, dfv, dfp):  # pragma: no cover - compiled by numba
     """dF/dl (l, 0) / F0 at every stretch l of ``x``, into ``out`` (:func:`_slopes_at`)."""
     for i in range(x.size):
         out[i] = _slopes_at(x[i], 0.0, p, fa, fv, dfv, dfp)[0]
@@ -194,18 +194,11 @@ def _compiled() -> _Kernels | None:
         import numba
     except ImportError:
         return None
-    global _piece, _segment, _slopes_at
     try:
         try:
-            _piece = numba.njit(cache=True, nogil=True, inline="always")(_piece_py)
-            _segment = numba.njit(cache=True, nogil=True, inline="always")(_segment_py)
-            _slopes_at = numba.njit(cache=True, nogil=True, inline="always")(_slopes_at_py)
-            kernel = _Kernels(*(numba.njit(cache=True, nogil=True)(f) for f in _PY))
+            kernel = _jit(numba, cache=True, nogil=True)
         except RuntimeError:  # numba found no writable cache directory
-            _piece = numba.njit(nogil=True, inline="always")(_piece_py)
-            _segment = numba.njit(nogil=True, inline="always")(_segment_py)
-            _slopes_at = numba.njit(nogil=True, inline="always")(_slopes_at_py)
-            kernel = _Kernels(*(numba.njit(nogil=True)(f) for f in _PY))
+            kernel = _jit(numba, nogil=True)
         _first_call(kernel)
     except Exception as exc:  # a broken numba or LLVM must not stop a run
         warnings.warn(
@@ -221,6 +214,16 @@ def _compiled() -> _Kernels | None:
 _PY = (_rhs_py, _slopes_py, _static_slope_py)
 
 
+def _jit(numba: Any, **options: bool) -> _Kernels:
+    """The kernels compiled with ``options``; their inlined helpers first (the kernels
+    read the helpers' module names when they compile)."""
+    global _piece, _segment, _slopes_at
+    _piece = numba.njit(inline="always", **options)(_piece_py)
+    _segment = numba.njit(inline="always", **options)(_segment_py)
+    _slopes_at = numba.njit(inline="always", **options)(_slopes_at_py)
+    return _Kernels(*(numba.njit(**options)(f) for f in _PY))
+
+
 def _first_call(kernel: _Kernels) -> None:
     from .muscle import Muscle
 
@@ -229,7 +232,7 @@ def _first_call(kernel: _Kernels) -> None:
     y.flags.writeable = False
     kernel.rhs(y, np.empty(4), *args)
     kernel.slopes(y, np.empty(3), np.empty(3), *args, *_derivatives(Muscle()))
-    kernel.static_slope(np.ones(2), np.empty(2), *args, *_derivatives(Muscle()))
+    kernel.static_slope(np.ones(2), np.empty(2), *args[:3], *_derivatives(Muscle()))
 
 
 def _arguments(muscle: Muscle, lambda_m: float, eps0: float, gain: float) -> tuple[Array, ...]:
@@ -313,10 +316,11 @@ def static_slope(muscle: Muscle) -> Callable[[ArrayLike], Array] | None:
     kernel = _compiled()
     if kernel is None or not _applies(muscle):
         return None
-    f, args = kernel.static_slope, (*_arguments(muscle, 0.0, 1.0, 1.0), *_derivatives(muscle))
+    p, fa, fv, _fp = _arguments(muscle, 0.0, 1.0, 1.0)
+    f, args = kernel.static_slope, (p, fa, fv, *_derivatives(muscle))
 
     def slope(x: ArrayLike) -> Array:
-        lam = np.array(x, dtype=float, order="C")  # a copy: numba writes into out only
+        lam = np.array(x, dtype=float, order="C")  # contiguous, 0-d kept 0-d
         out = np.empty_like(lam)
         f(lam.reshape(-1), out.reshape(-1), *args)
         return out
