@@ -15,8 +15,9 @@ t_end = 2 s; lambda_M = 1.15, seed 0, 201 frames):
 * the largest |stretch difference| between the two at the 201 common output times,
   and each side's largest error against a reference (CVODE at rtol 1e-9, atol 1e-11).
 
-Then, for N = 17 and the bar's N = 200 case, CVODE against scipy's BDF, Radau and
-LSODA, all with our analytic banded Jacobian (``simulate(chain, method=...)``).
+Then, for N = 17 and the bar's N = 200 case, every inertial method
+(``muscle_core.integrate.METHODS``: CVODE, the compiled Rodas3, scipy's BDF, Radau and
+LSODA), all with our analytic Jacobian (``simulate(chain, method=...)``).
 
 The bars of issue 2, item 11, checked here: (i) at N = 200 and 2 s, >= 50x faster
 than the peer, whole process against whole process, answers equal to 1e-3; (ii) the
@@ -43,6 +44,7 @@ import naive  # noqa: E402
 import numpy as np  # noqa: E402
 
 from muscle_core import Chain, simulate  # noqa: E402
+from muscle_core.integrate import METHODS  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 PY = sys.executable
@@ -262,7 +264,7 @@ def scipy_methods(segments: int, t_end: float) -> dict:
     chain = Chain(segments=segments, t_end=t_end)
     ref = simulate(chain, rtol=REF_RTOL, atol=REF_ATOL)
     rows = {}
-    for method in ("cvode", "bdf", "radau", "lsoda"):
+    for method in METHODS:
         r = simulate(chain, method=method)
         times = _common.timed_runs(lambda m=method: simulate(chain, method=m), 10, warmup=0)
         rows[method] = {
@@ -380,7 +382,7 @@ def report(results: dict) -> str:
                 f"{r['rhs_calls']} rhs calls, error vs reference {r['max_error_vs_reference']:.1e}"
             )
     for key, m in results["methods"].items():
-        lines.append(f"\nscipy's methods with our analytic banded Jacobian, {key}:")
+        lines.append(f"\nthe inertial methods with our analytic banded Jacobian, {key}:")
         rows = [
             [
                 name,

@@ -123,3 +123,26 @@ def test_a_kernel_numba_cannot_compile_falls_back_to_numpy(monkeypatch):
         kernels._compiled.cache_clear()
     monkeypatch.undo()
     assert kernels.enabled()
+
+
+def test_the_compiled_active_curve_is_the_published_sum_of_sines():
+    """F_A's Taylor table (kernels.ACTIVE_INTERVALS x ACTIVE_DEGREE) against the sum of
+    sines, value and slope, across its domain and outside it (zero there)."""
+    import numba
+
+    from muscle_core.curves import SFUActiveForceLength
+
+    p, fa, _, _ = kernels._arguments(Muscle(), 1.0, 1.0, 1.0)
+
+    @numba.njit
+    def evaluate(x, value, slope):
+        for i in range(x.size):
+            value[i], slope[i] = kernels._active(x[i], p, fa)
+
+    x = np.linspace(0.3, 1.9, 200_001)
+    value, slope = np.empty_like(x), np.empty_like(x)
+    evaluate(x, value, slope)
+    want, want_slope = SFUActiveForceLength().value_and_derivative(x)
+    assert np.abs(value - want).max() < 2e-15
+    assert np.abs(slope - want_slope).max() < 1e-14 * np.abs(want_slope).max()
+    assert np.all(value[(x < 0.4) | (x > 1.75)] == 0.0)

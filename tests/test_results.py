@@ -39,7 +39,10 @@ def test_rtol_outside_its_range_is_refused(rtol):
         ({"max_steps": 0}, "max_steps must be a whole number >= 1"),
         ({"max_steps": 2.5}, "max_steps must be a whole number >= 1"),
         ({"wall_time": -1.0}, "wall_time must be a number of seconds > 0"),
-        ({"method": "rk45"}, "method must be one of cvode, bdf, radau, lsoda for the inertial"),
+        (
+            {"method": "rk45"},
+            "method must be one of cvode, rodas3, auto, bdf, radau, lsoda for the inertial",
+        ),
     ],
 )
 def test_bad_options_are_refused(kwargs, message):

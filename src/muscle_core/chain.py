@@ -25,7 +25,7 @@ import param
 from numpy.typing import NDArray
 
 from .integrate import LBAND, UBAND, Integration, integrate
-from .kernels import chain_rhs, chain_slopes
+from .kernels import chain_rhs, chain_rodas3, chain_slopes
 from .muscle import HillForce, Muscle
 from .runcontrol import Status, Watch
 
@@ -152,6 +152,8 @@ class ChainODE:
         # the same formulas compiled, for the sfu curves (kernels; None: numpy below)
         self._compiled = chain_rhs(mu, self.lambda_m, self.eps0, self.gain) if compiled else None
         self._slopes = chain_slopes(mu, self.lambda_m, self.gain) if compiled else None
+        #: the whole run compiled (method "rodas3"), or None
+        self.rodas3 = chain_rodas3(mu, self.lambda_m, self.eps0, self.gain) if compiled else None
 
     # -- helpers ---------------------------------------------------------------------
     def stretch_rate(self, y: Array) -> tuple[Array, Array]:

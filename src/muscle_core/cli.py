@@ -415,8 +415,9 @@ def parser() -> argparse.ArgumentParser:
                 "--method",
                 choices=ALL_METHODS,
                 default=None,
-                help="integrator: cvode (default), bdf, radau or lsoda for the inertial "
-                "model; rk45 (default, the only one) for --model overdamped",
+                help="integrator: cvode (default), rodas3 (compiled; the isometric chain with "
+                "the sfu curves), auto (rodas3 up to N = 25, else cvode), bdf, radau or lsoda "
+                "for the inertial model; rk45 (default, the only one) for --model overdamped",
             )
             s.add_argument(
                 "--rtol",

@@ -11,12 +11,21 @@ CVODE (BDF) with that Jacobian is the fastest choice, so it is the default:
   factored with LAPACK (dgbtrf). GMRES then converges in one iteration: a direct band
   solve with the analytic Jacobian, in O(n) memory.
 
+For the isometric chain with the sfu curves, ``"rodas3"`` runs the whole integration in
+one compiled loop (:mod:`.rosenbrock`, :func:`muscle_core.kernels.chain_rodas3`): Rodas3,
+linearly implicit, one band LU and four solves a step, every frame the end of a step. It
+has none of CVODE's per-call overhead, which is most of a small chain's run, and more
+steps: faster for small chains, slower for large ones; ``"auto"`` picks by size
+(:data:`AUTO_RODAS3_MAX_SIZE`). At the default rtol it is the more accurate of the two
+(benchmarks/solvers.py: 1.6e-6 against 5.9e-5 in stretch at N = 17).
+
 scipy's BDF, Radau (sparse analytic Jacobian) and LSODA (banded analytic Jacobian) are
 available for comparison; they run through :func:`step_through`, the stepping loop that
 the overdamped model's RK45 uses too.
 
 Every run has a budget (:class:`~muscle_core.runcontrol.Watch`: step attempts, wall
-time, a cancellation hook), checked once per step attempt, and ends with the frames it
+time, a cancellation hook), checked once per step attempt (by Rodas3 every
+RODAS3_CHUNK / n attempts, between compiled calls), and ends with the frames it
 reached. CVODE is checked from its right-hand side: once the budget is used up, the
 callbacks return NaN, CVODE's corrector fails within a few dozen cheap calls and
 returns the frames so far (scikit-sundae gives no other way out of a running solve
@@ -40,6 +49,7 @@ if TYPE_CHECKING:
     from scipy.sparse import csc_matrix
 
 __all__ = [
+    "AUTO_RODAS3_MAX_SIZE",
     "DENSE_TEMPLATE_MAX",
     "LBAND",
     "METHODS",
@@ -57,7 +67,12 @@ Array = NDArray[np.float64]
 LBAND, UBAND = 3, 2
 #: largest system (unknowns) that uses CVODE's band direct solver
 DENSE_TEMPLATE_MAX = 2000
-METHODS = ("cvode", "bdf", "radau", "lsoda")
+METHODS = ("cvode", "rodas3", "auto", "bdf", "radau", "lsoda")
+#: "auto" takes the compiled Rodas3 up to this many unknowns (N <= 25), CVODE above: at
+#: N = 17 Rodas3 took 1.3-1.4 ms against CVODE's 1.7-3.7 ms (lambda_M 0.9, 1.2, 1.4), at
+#: N = 25 1.9 ms against 1.7-3.6 ms, at N = 40 3.0-3.2 against 1.8-6.4 ms, at N = 200 16
+#: against 4.5-15 ms: every frame ends one of its steps, CVODE steps past frames
+AUTO_RODAS3_MAX_SIZE = 48
 
 
 class BandedODE(Protocol):
@@ -163,12 +178,17 @@ def integrate(
     """
     if method not in METHODS:
         raise ValueError(f"method must be one of {', '.join(METHODS)}; got {method!r}")
+    if method == "auto":
+        small = getattr(ode, "rodas3", None) is not None and ode.size <= AUTO_RODAS3_MAX_SIZE
+        method = "rodas3" if small else "cvode"
     watch = watch if watch is not None else Watch(DEFAULT_MAX_STEPS)
     layout = BandLayout(ode.size)
     counts = [0, 0]  # right-hand sides, Jacobians
     start = time.perf_counter()
     if method == "cvode":
         t, y, status, msg, name = _cvode(ode, layout, t_eval, y0, rtol, atol, watch, counts)
+    elif method == "rodas3":
+        t, y, status, msg, name = _rodas3(ode, t_eval, y0, rtol, atol, watch, counts)
     else:
         t, y, status, msg, name = _scipy(ode, layout, method, t_eval, y0, rtol, atol, watch, counts)
     wall = time.perf_counter() - start
@@ -274,6 +294,50 @@ def _cvode(ode, layout, t_eval, y0, rtol, atol, watch, counts):
         return t, y, Status.REACHED_END, str(sol.message), name
     said = " ".join(text.getvalue().split())  # SUNDIALS' own text: where and why
     return t, y, Status.FAILED, f"{sol.message}{f' ({said})' if said else ''}", name
+
+
+#: a compiled Rodas3 call makes RODAS3_CHUNK / (unknowns) step attempts at most before
+#: the budget and the cancel hook are looked at again (50 at N = 1000: about 15 ms)
+RODAS3_CHUNK = 100_000
+
+
+def _rodas3(ode, t_eval, y0, rtol, atol, watch, counts):
+    run = getattr(ode, "rodas3", None)
+    if run is None:
+        raise ValueError(
+            "method 'rodas3' needs the compiled chain (numba installed, MUSCLE_CORE_JIT not "
+            "0, the sfu curves, the isometric chain); use method 'cvode'"
+        )
+    # fresh, writable float arrays: the types the kernel was compiled for (kernels.warm)
+    t_eval = np.array(t_eval, float)
+    n = ode.size
+    y = np.array(y0, float)
+    frames = np.empty((t_eval.size, n))
+    frames[0] = y
+    tol = np.array(np.broadcast_to(np.asarray(atol, float), (n,)))
+    state = np.array([t_eval[0], 0.0, 0.0, 0.0, 0.0])  # t, next step (0: estimate), counts
+    k, code, used = 1, 0, 0
+    while k < t_eval.size and code >= 0:
+        if watch.spent(used) is not None:  # before each call, the first one too
+            used = 0
+            break
+        before = state[2]
+        allowed = watch.allowance(max(1, RODAS3_CHUNK // n))
+        k, code = run(y, state, t_eval, k, frames, tol, float(rtol), allowed)
+        used = int(state[2] - before)
+    watch.steps += used  # the last call's attempts
+    counts[0] += int(state[3])
+    counts[1] += int(state[4])
+    t, y_out = t_eval[:k], frames[:k]
+    if code < 0:
+        msg = (
+            f"Rodas3: the step size fell below rounding at t = {state[0]:.6g} s (a state "
+            "that is not finite, or a singular iteration matrix)"
+        )
+        return t, y_out, Status.FAILED, msg, "rodas3"
+    if watch.status is not None:
+        return t, y_out, watch.status, "", "rodas3"
+    return t, y_out, Status.REACHED_END, "Reached the end of the output times.", "rodas3"
 
 
 def _scipy(ode, layout, method, t_eval, y0, rtol, atol, watch, counts):

@@ -1,4 +1,4 @@
-"""A compiled right-hand side and Jacobian of the isometric chain for the sfu curves (numba).
+"""The isometric chain compiled for the sfu curves (numba): right-hand side, Jacobian, run.
 
 The chain's right-hand side (eq. odes_hill_only, scaled as in
 :class:`~muscle_core.chain.ChainODE`) is called a few hundred times per run on a few
@@ -11,6 +11,15 @@ banded Jacobian is made of (numpy's ``force_and_slopes`` takes about 117 us a ca
 N = 17, called 20-50 times a run).
 :func:`static_slope` is the static slope dF/dl (l, 0) at any stretches, the function
 whose sign changes are a muscle's dips (:meth:`~muscle_core.muscle.Muscle.dips`).
+:func:`chain_rodas3` is a whole run in one compiled loop (method "rodas3" of
+:func:`muscle_core.integrate.integrate`; the method is :mod:`.rosenbrock`).
+
+F_A's seven sines were most of a compiled evaluation (0.17 us a segment). Here F_A is its
+Taylor polynomial of degree ACTIVE_DEGREE about the centre of each of ACTIVE_INTERVALS
+equal pieces of [l_min, l_max], with coefficients from the sines' exact derivatives: it
+differs from the sum of sines by 1.1e-15 at most, its slope by 4e-15 of the largest
+slope (tests/test_kernels.py), and a right-hand side at N = 17 takes 0.95 us instead of
+2.8 us (0.056 against 0.165 us a segment; 10.9 against 31 us at N = 200).
 
 The numpy path (:class:`~muscle_core.muscle.HillForce`) stays the definition and the
 fallback: for the other curve families, where numba is missing, and with
@@ -32,19 +41,21 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from . import rosenbrock
 from .curves import PiecewisePolynomial, SFUActiveForceLength
 
 if TYPE_CHECKING:
     from .muscle import Muscle
 
-__all__ = ["chain_rhs", "chain_slopes", "enabled", "static_slope", "warm"]
+__all__ = ["chain_rhs", "chain_rodas3", "chain_slopes", "enabled", "static_slope", "warm"]
 
 Array = NDArray[np.float64]
 RHS = Callable[[Array, Array], None]
 Slopes = Callable[[Array, Array, Array], None]
 
 # params: the scalars of one setting, in this order
-_LAMBDA_M, _EPS0, _GAIN, _CHI, _ACTIVATION, _FA_LO, _FA_HI, _NH_K, _NH_MU, _NH_LA = range(10)
+(_LAMBDA_M, _EPS0, _GAIN, _CHI, _ACTIVATION, _FA_LO, _FA_HI, _NH_K, _NH_MU, _NH_LA) = range(10)
+_FA_SCALE = 10  # ACTIVE_INTERVALS / (l_max - l_min)
 
 
 def _piece_table(pp: PiecewisePolynomial, derivative: bool = False) -> Array:
@@ -52,6 +63,34 @@ def _piece_table(pp: PiecewisePolynomial, derivative: bool = False) -> Array:
     of the polynomial or (``derivative``) of its derivative."""
     starts = np.concatenate([[-np.inf], pp.breaks])
     return np.column_stack([starts, pp.shifts, pp.dcoeffs if derivative else pp.coeffs])
+
+
+#: F_A's compiled form: a Taylor polynomial of this degree on each of this many equal
+#: intervals of [l_min, l_max] (the module's docstring)
+ACTIVE_INTERVALS, ACTIVE_DEGREE = 64, 11
+
+
+@functools.cache
+def _taylor_table(a: tuple, b: tuple, c: tuple, lo: float, hi: float) -> Array:
+    amp, freq, shift = np.array(a), np.array(b), np.array(c)
+    centres = lo + (np.arange(ACTIVE_INTERVALS) + 0.5) * (hi - lo) / ACTIVE_INTERVALS
+    k = np.arange(ACTIVE_DEGREE, -1, -1)  # highest power first, as _piece_table
+    # d^k/dx^k sin(b x + c) = b^k sin(b x + c + k pi / 2)
+    phase = np.add.outer(np.multiply.outer(centres, freq) + shift, k * (np.pi / 2))
+    weight = amp[:, None] * np.power.outer(freq, k)
+    weight /= np.array([math.factorial(int(j)) for j in k])
+    table = np.einsum("jik,ik->jk", np.sin(phase), weight)
+    table.flags.writeable = False
+    return table
+
+
+def _active_table(active: SFUActiveForceLength) -> Array:
+    """One row per interval of [l_min, l_max]: the Taylor coefficients of F_A = sum_k
+    a_k sin(b_k l + c_k) about the interval's centre, highest power first (exact:
+    the k-th derivative of each sine is known), for :func:`_active_py`."""
+    return _taylor_table(
+        tuple(active.a), tuple(active.b), tuple(active.c), active.l_min, active.l_max
+    )
 
 
 def _piece_py(table, x):  # pragma: no cover - compiled by numba
@@ -76,9 +115,27 @@ def _segment_py(y, i, nodes, lambda_m):  # pragma: no cover - compiled by numba
     return x_right - x_left + lambda_m, w_right - w_left
 
 
+def _active_py(lam, p, fa):  # pragma: no cover - compiled by numba
+    """(F_A, F_A') at ``lam``: zero outside [l_min, l_max], inside the Taylor polynomial
+    of F_A about the centre of ``lam``'s interval (:func:`_active_table`), by Horner's
+    rule with its derivative alongside."""
+    lo, scale = p[5], p[10]
+    if not (lo <= lam <= p[6]):
+        return 0.0, 0.0
+    j = min(int((lam - lo) * scale), fa.shape[0] - 1)
+    dx = lam - (lo + (j + 0.5) / scale)
+    v = fa[j, 0]
+    d = 0.0
+    for q in range(1, fa.shape[1]):
+        d = d * dx + v
+        v = v * dx + fa[j, q]
+    return v, d
+
+
 # compiled by _compiled(), before the kernels, which call them
 _piece = _piece_py
 _segment = _segment_py
+_active = _active_py
 
 
 def _rhs_py(y, out, p, fa, fv, fp):  # pragma: no cover - compiled by numba
@@ -90,7 +147,6 @@ def _rhs_py(y, out, p, fa, fv, fp):  # pragma: no cover - compiled by numba
     nodes = y.size // 2
     lambda_m, eps0, gain = p[0], p[1], p[2]
     chi, activation = p[3], p[4]
-    fa_lo, fa_hi = p[5], p[6]
     nh_k, nh_mu, nh_la = p[7], p[8], p[9]
     f_prev = 0.0
     for i in range(nodes + 1):
@@ -98,12 +154,7 @@ def _rhs_py(y, out, p, fa, fv, fp):  # pragma: no cover - compiled by numba
         if lam != lam or e != e:
             f = math.nan
         else:
-            # F_A: sum of sines on [l_min, l_max], zero outside
-            fa_v = 0.0
-            if fa_lo <= lam <= fa_hi:
-                for k in range(fa.shape[1]):
-                    fa_v += fa[0, k] * math.sin(fa[1, k] * lam + fa[2, k])
-            f = fa_v * _piece(fv, e) * activation + _piece(fp, lam)
+            f = _active(lam, p, fa)[0] * _piece(fv, e) * activation + _piece(fp, lam)
             if chi != 0.0:
                 nh = 0.0
                 if lam >= 1.0:
@@ -123,16 +174,9 @@ def _slopes_at_py(lam, e, p, fa, fv, dfv, dfp):  # pragma: no cover - compiled b
         K = (1 - chi) [a F_A'(l) F_V(e) + F_P'(l)] + chi F_NH'(l),   C = (1 - chi) a F_A(l) F_V'(e).
     """
     chi, activation = p[3], p[4]
-    fa_lo, fa_hi = p[5], p[6]
     nh_k, nh_mu, nh_la = p[7], p[8], p[9]
     # NaN (CVODE's failure mode) propagates as in numpy: no test for it here
-    fa_v = 0.0
-    fa_d = 0.0
-    if fa_lo <= lam <= fa_hi:
-        for j in range(fa.shape[1]):
-            phase = fa[1, j] * lam + fa[2, j]
-            fa_v += fa[0, j] * math.sin(phase)
-            fa_d += fa[0, j] * fa[1, j] * math.cos(phase)
+    fa_v, fa_d = _active(lam, p, fa)
     kk = activation * fa_d * _piece(fv, e) + _piece(dfp, lam)
     cc = activation * fa_v * _piece(dfv, e)
     if chi != 0.0:
@@ -166,10 +210,143 @@ def _static_slope_py(x, out, p, fa, fv, dfv, dfp):  # pragma: no cover - compile
         out[i] = _slopes_at(x[i], 0.0, p, fa, fv, dfv, dfp)[0]
 
 
+# Rodas3's constants (muscle_core.rosenbrock), as literals the compiled loop folds in
+_G = rosenbrock.GAMMA
+(_C21,), (_C31, _C32), (_C41, _C42, _C43) = rosenbrock.C
+_EXPONENT = -1.0 / rosenbrock.ERROR_ORDER
+#: the step-size controller's bounds and safety factor (Hairer and Wanner's, KPP's)
+_FAC_MIN, _FAC_MAX, _SAFETY = 0.2, 6.0, 0.9
+_KL, _KU = 3, 2  # the chain's band (integrate.LBAND, UBAND)
+
+# compiled by _compiled(), before the Rodas3 kernel, which calls them
+_rhs = _band_factor = _band_solve = _slopes = None
+
+
+def _rodas3_py(  # pragma: no cover - compiled by numba
+    y, state, t_out, k, y_out, atol, rtol, attempts, p, fa, fv, fp, dfv, dfp
+):
+    """Rodas3 (:mod:`.rosenbrock`) on the chain from state[0] to the output times
+    t_out[k:], each frame into y_out; y is the state at state[0] (updated in place).
+
+    state = (t, next step, attempts, right-hand sides, Jacobians) in and out (a next step
+    <= 0: estimated). Every frame is the end of a step. Stops after
+    ``attempts`` step attempts (to let the caller check its budget). Returns (frames
+    reached, code): 0 all of them, 1 the attempts used up, -1 the step size fell below
+    rounding or a state was not finite.
+    """
+    n = y.size
+    nodes = n // 2
+    eps0 = p[1]
+    f0, k1, k2 = np.empty(n), np.empty(n), np.empty(n)
+    k3, k4, ys, fs = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    kk, cc = np.empty(nodes + 1), np.empty(nodes + 1)
+    g = np.zeros((n, 2 * _KL + _KU + 1))
+    piv = np.empty(n, np.int64)
+    t, h = state[0], state[1]
+    t_end = t_out[t_out.size - 1]
+    h_min = 16.0 * 2.220446049250313e-16 * max(abs(t), abs(t_end), 1.0)
+    _rhs(y, f0, p, fa, fv, fp)
+    _slopes(y, kk, cc, p, fa, fv, fp, dfv, dfp)
+    state[3] += 1.0
+    state[4] += 1.0
+    if h <= 0.0:  # a first step: 1 % of |y| / |f| in the error's norm (Hairer-Wanner)
+        d0 = d1 = 0.0
+        for i in range(n):
+            scale = atol[i] + rtol * abs(y[i])
+            d0 += (y[i] / scale) ** 2
+            d1 += (f0[i] / scale) ** 2
+        h = 0.01 * math.sqrt(d0 / d1) if d0 > 1e-10 and d1 > 1e-10 else 1e-6
+        h = min(h, t_end - t)
+    rejected = False
+    used = 0
+    while k < t_out.size:
+        if used >= attempts:
+            state[0], state[1] = t, h
+            return k, 1
+        target = t_out[k]
+        # a step ends on every frame (no interpolation: a cubic between the steps' ends
+        # gets the stiff strain rates wrong); one up to 10 % longer than proposed does
+        # rather than leave a sliver before it
+        last = t + 1.1 * h >= target
+        hh = target - t if last else h
+        if hh < h_min:
+            state[0], state[1] = t, h
+            return k, -1
+        # G = I / (gamma h) - J, rows of the band (rosenbrock.band_factor's layout)
+        d = 1.0 / (_G * hh)
+        g[:, :] = 0.0
+        for j in range(nodes):
+            x, w = 2 * j, 2 * j + 1
+            g[x, 3] = d
+            g[x, 4] = -eps0
+            g[w, 2] = kk[j] + kk[j + 1]
+            g[w, 3] = d + cc[j] + cc[j + 1]
+            if j > 0:
+                g[w, 0] = -kk[j]
+                g[w, 1] = -cc[j]
+            if j + 1 < nodes:
+                g[w, 4] = -kk[j + 1]
+                g[w, 5] = -cc[j + 1]
+        used += 1
+        state[2] += 1.0
+        err = np.nan
+        if _band_factor(g, n, _KL, _KU, piv):
+            inv = 1.0 / hh
+            for i in range(n):
+                k1[i] = f0[i]
+            _band_solve(g, n, _KL, _KU, piv, k1)
+            for i in range(n):
+                k2[i] = f0[i] + _C21 * inv * k1[i]  # stage 2 has stage 1's argument
+            _band_solve(g, n, _KL, _KU, piv, k2)
+            for i in range(n):
+                ys[i] = y[i] + 2.0 * k1[i]
+            _rhs(ys, fs, p, fa, fv, fp)
+            for i in range(n):
+                k3[i] = fs[i] + inv * (_C31 * k1[i] + _C32 * k2[i])
+            _band_solve(g, n, _KL, _KU, piv, k3)
+            for i in range(n):
+                ys[i] = y[i] + 2.0 * k1[i] + k3[i]
+            _rhs(ys, fs, p, fa, fv, fp)
+            state[3] += 2.0
+            for i in range(n):
+                k4[i] = fs[i] + inv * (_C41 * k1[i] + _C42 * k2[i] + _C43 * k3[i])
+            _band_solve(g, n, _KL, _KU, piv, k4)
+            total = 0.0
+            for i in range(n):
+                new = ys[i] + k4[i]  # y + 2 K1 + K3 + K4 (M = 2, 0, 1, 1); E = K4
+                scale = atol[i] + rtol * max(abs(y[i]), abs(new))
+                total += (k4[i] / scale) ** 2
+            err = math.sqrt(total / n)
+        if err <= 1.0:  # accepted (NaN is not)
+            for i in range(n):
+                y[i] = ys[i] + k4[i]
+            t = target if last else t + hh
+            _rhs(y, f0, p, fa, fv, fp)
+            _slopes(y, kk, cc, p, fa, fv, fp, dfv, dfp)
+            state[3] += 1.0
+            state[4] += 1.0
+            if last:
+                for i in range(n):
+                    y_out[k, i] = y[i]
+                k += 1
+            fac = _SAFETY * err**_EXPONENT if err > 0.0 else _FAC_MAX
+            fac = min(_FAC_MAX, max(_FAC_MIN, fac))
+            h_new = hh * (min(fac, 1.0) if rejected else fac)
+            h = max(h_new, h) if last else h_new  # a step cut short to end on a frame
+            rejected = False
+        else:
+            fac = _FAC_MIN if err != err else max(_FAC_MIN, _SAFETY * err**_EXPONENT)
+            h = hh * min(fac, 1.0)
+            rejected = True
+    state[0], state[1] = t, h
+    return k, 0
+
+
 class _Kernels(NamedTuple):
     rhs: Callable[..., None]
     slopes: Callable[..., None]
     static_slope: Callable[..., None]
+    rodas3: Callable[..., tuple[int, int]]
 
 
 def enabled() -> bool:
@@ -217,11 +394,16 @@ _PY = (_rhs_py, _slopes_py, _static_slope_py)
 def _jit(numba: Any, **options: bool) -> _Kernels:
     """The kernels compiled with ``options``; their inlined helpers first (the kernels
     read the helpers' module names when they compile)."""
-    global _piece, _segment, _slopes_at
+    global _piece, _segment, _active, _slopes_at, _rhs, _slopes, _band_factor, _band_solve
     _piece = numba.njit(inline="always", **options)(_piece_py)
+    _active = numba.njit(inline="always", **options)(_active_py)
     _segment = numba.njit(inline="always", **options)(_segment_py)
     _slopes_at = numba.njit(inline="always", **options)(_slopes_at_py)
-    return _Kernels(*(numba.njit(**options)(f) for f in _PY))
+    kernels = [numba.njit(**options)(f) for f in _PY]
+    _rhs, _slopes = kernels[0], kernels[1]
+    _band_factor = numba.njit(**options)(rosenbrock.band_factor)
+    _band_solve = numba.njit(**options)(rosenbrock.band_solve)
+    return _Kernels(*kernels, numba.njit(**options)(_rodas3_py))
 
 
 def _first_call(kernel: _Kernels) -> None:
@@ -233,6 +415,11 @@ def _first_call(kernel: _Kernels) -> None:
     kernel.rhs(y, np.empty(4), *args)
     kernel.slopes(y, np.empty(3), np.empty(3), *args, *_derivatives(Muscle()))
     kernel.static_slope(np.ones(2), np.empty(2), *args[:3], *_derivatives(Muscle()))
+    state = np.zeros(5)
+    kernel.rodas3(
+        np.zeros(4), state, np.array([0.0, 0.1]), 1, np.zeros((2, 4)), np.ones(4), 1e-4, 1,
+        *args, *_derivatives(Muscle()),
+    )  # fmt: skip
 
 
 def _arguments(muscle: Muscle, lambda_m: float, eps0: float, gain: float) -> tuple[Array, ...]:
@@ -253,10 +440,10 @@ def _arguments(muscle: Muscle, lambda_m: float, eps0: float, gain: float) -> tup
             base.kappa_ratio,
             base.lame_mu,
             base.lame_lambda,
+            ACTIVE_INTERVALS / (active.l_max - active.l_min),
         ]
     )
-    fa = np.ascontiguousarray(np.vstack([active.a, active.b, active.c]))
-    return p, fa, _piece_table(fv), _piece_table(fp)
+    return p, _active_table(active), _piece_table(fv), _piece_table(fp)
 
 
 def _derivatives(muscle: Muscle) -> tuple[Array, Array]:
@@ -306,6 +493,30 @@ def chain_slopes(muscle: Muscle, lambda_m: float, gain: float) -> Slopes | None:
         f(y, k, c, *args)
 
     return slopes
+
+
+#: the compiled run's signature: (y, state, t_out, k, y_out, atol, rtol, attempts) ->
+#: (frames reached, code); see _rodas3_py
+Run = Callable[[Array, Array, Array, int, Array, Array, float, int], tuple[int, int]]
+
+
+def chain_rodas3(muscle: Muscle, lambda_m: float, eps0: float, gain: float) -> Run | None:
+    """The chain integrated by Rodas3 (:mod:`.rosenbrock`) in one compiled loop, with the
+    right-hand side of :func:`chain_rhs` and the exact Jacobian of :func:`chain_slopes`;
+    None where they do not apply. :func:`muscle_core.integrate.integrate` drives it."""
+    kernel = _compiled()
+    if kernel is None or not _applies(muscle):
+        return None
+    f = kernel.rodas3
+    args = (*_arguments(muscle, lambda_m, eps0, gain), *_derivatives(muscle))
+
+    def run(
+        y: Array, state: Array, t_out: Array, k: int, y_out: Array, atol: Array,
+        rtol: float, attempts: int,
+    ) -> tuple[int, int]:  # fmt: skip
+        return f(y, state, t_out, k, y_out, atol, rtol, attempts, *args)
+
+    return run
 
 
 def static_slope(muscle: Muscle) -> Callable[[ArrayLike], Array] | None:

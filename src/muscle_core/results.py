@@ -156,8 +156,11 @@ def simulate(
     ExperimentResult.
 
     method : for the inertial model ``"cvode"`` (SUNDIALS BDF with the analytic banded
-        Jacobian; the default, measured fastest in benchmarks/), or scipy's ``"bdf"``,
-        ``"radau"`` or ``"lsoda"``, each with the same analytic Jacobian. The overdamped
+        Jacobian; the default), ``"rodas3"`` (a compiled Rosenbrock method, for the
+        isometric chain with the sfu curves and numba: faster for small chains),
+        ``"auto"`` (rodas3 up to N = 25 where it applies, else cvode), or scipy's
+        ``"bdf"``, ``"radau"`` or ``"lsoda"``, each with the same analytic Jacobian
+        (benchmarks/solvers.py compares them). The overdamped
         model is not stiff: ``"rk45"``, its default and only method. Another method is
         refused (ValueError naming the choices).
     rtol : relative tolerance in (0, 1); default 1e-4 (inertial), 1e-6 (overdamped).

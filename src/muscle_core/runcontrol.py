@@ -93,6 +93,24 @@ class Watch:
             self.steps += 1  # an attempt that goes ahead
         return self.status
 
+    def allowance(self, most: int) -> int:
+        """Step attempts a compiled loop may make before it reports back with
+        :meth:`spent`: ``most``, or what is left of the budget if that is less."""
+        return max(0, min(most, self.max_steps - self.steps))
+
+    def spent(self, attempts: int) -> Status | None:
+        """Count ``attempts`` made in one go (a compiled loop, not :meth:`tick` each);
+        the Status to stop with, or None to go on (the budget, the wall time, cancel)."""
+        self.steps += attempts
+        if self.status is None:
+            if self.steps >= self.max_steps:
+                self.status = Status.BUDGET
+            elif self.deadline is not None and time.perf_counter() > self.deadline:
+                self.status = Status.BUDGET
+            elif self._cancelled is not None and self._cancelled():
+                self.status = Status.CANCELLED
+        return self.status
+
     def stop_message(self, t_reached: float, t_end: float, frames: int, of: int) -> str:
         """What a stopped run says: why, and how far it came."""
         where = f"reached t = {t_reached:.6g} s of {t_end:.6g} s ({frames} of {of} frames)"
