@@ -72,8 +72,9 @@ def test_lambda_m_change_redraws_every_view(dashboard):
     # (a) the lambda_M marker moved
     assert _marker(dashboard.force_length) == 1.15
 
-    # (d) the trajectories are the new run's stretches (NaN-separated curves)
-    run = simulate(Chain(Muscle(), lambda_m=1.15, segments=17))
+    # (d) the trajectories are the new run's stretches (NaN-separated curves), the run
+    # by the dashboard's solver choice ("auto")
+    run = simulate(Chain(Muscle(), lambda_m=1.15, segments=17), method="auto")
     ys = np.concatenate(
         [np.asarray(_layer(dashboard.trajectories, f"bin{k}")["stretch"], float) for k in range(8)]
     )

@@ -44,7 +44,9 @@ def test_settings_not_cached_are_computed_after_the_page_is_drawn(document):
     pool.finish(runner.compute)
     assert 'data-verdict="stable"' in dash.status.object and dash.verdict == "stable"
     assert not any(_loading(dash)) and not dash.spinner.visible
-    run = simulate(Chain(Muscle(kappa_ratio=7.3), lambda_m=0.85, segments=13, t_end=2.5))
+    run = simulate(
+        Chain(Muscle(kappa_ratio=7.3), lambda_m=0.85, segments=13, t_end=2.5), method="auto"
+    )  # the dashboard's solver choice
     np.testing.assert_allclose(dash.current.result.stretch, run.stretch, rtol=1e-12)
     assert dash.chain_view.player.end == run.t.size - 1
     # the map tab: the defaults' map at once, this muscle's when it is computed

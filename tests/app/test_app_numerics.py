@@ -65,7 +65,8 @@ def test_a_smooth_curve_shows_no_bounds(dashboard):
 def test_the_measured_rate_its_window_and_the_verdict_are_the_cores(dashboard, curves, lam):
     _set(dashboard, curves=curves, lambda_m=lam)
     shown = dashboard.status.object
-    fit = growth_fit(simulate(Chain(Muscle(curves=curves), lambda_m=lam)))
+    # the run by the dashboard's solver choice ("auto": Rodas3 for the sfu curves at N = 17)
+    fit = growth_fit(simulate(Chain(Muscle(curves=curves), lambda_m=lam), method="auto"))
     text = _row(shown, "Measured growth rate")
     m = re.match(r"(\S+) 1/s over t = (\S+)\u2013(\S+) s \((\d+) frames\): (no )?linear", text)
     assert m, text
@@ -75,7 +76,7 @@ def test_the_measured_rate_its_window_and_the_verdict_are_the_cores(dashboard, c
     assert frames == fit.frames
     assert (m.group(5) is None) == fit.linear
     assert f'title="{html.escape(fit.reason)}"' in shown  # the core's words on the window
-    state = verdict(simulate(Chain(Muscle(curves=curves), lambda_m=lam))).state
+    state = verdict(simulate(Chain(Muscle(curves=curves), lambda_m=lam), method="auto")).state
     assert _row(shown, "Run verdict") == state
 
 
