@@ -46,8 +46,10 @@ from muscle_core.paper import MAP_CHI
 from muscle_core.results import SimulationResult, simulate
 from muscle_core.runcontrol import Status
 from muscle_core.stability import (
+    LinearCoefficients,
     StabilityReport,
     Verdict,
+    linear_coefficients,
     report,
     verdict,
 )
@@ -150,8 +152,11 @@ class Snapshot:
         )
 
     def build(self) -> Chain:
-        """Fresh model objects: the worker never touches the ones the widgets edit."""
-        return Chain(Muscle(**dict(self.muscle)), **dict(self.chain))
+        """Model objects apart from the ones the widgets edit: a fresh chain, and this
+        process's muscle of these settings (made once: half of a build's 1 ms; nothing
+        here changes a muscle)."""
+        muscle = MUSCLES.get(self.muscle, lambda: Muscle(**dict(self.muscle)))
+        return Chain(muscle, **dict(self.chain))
 
     @property
     def lambda_m(self) -> float:
@@ -325,6 +330,8 @@ FIGURES = _LRU(512, max_mb=8)
 RUNS = _LRU(512, max_mb=24)
 MUSCLE_FACTS = _LRU(1024, max_mb=8)  # per muscle: 30 kB of force-length columns, the dips
 MAPS = _LRU(16, max_mb=4)
+#: the Muscle objects of recent settings (Snapshot.build), shared by their chains
+MUSCLES = _LRU(64, max_mb=1)
 #: the numbers of a setting that cost a solve's read-out (report, verdict, measured
 #: growth rate), by setting; kept beside the run they were read from (see _run_facts)
 RUN_FACTS = _LRU(1024, max_mb=1)
@@ -381,14 +388,27 @@ def compute(snap: Snapshot, cancel: Cancel | None = None) -> Outcome:
         )
         out.force_length_base = base
         out.force_length = figures.with_lambda_m(base, snap.lambda_m)
+        lc: list[LinearCoefficients] = []
+
+        def coefficients() -> LinearCoefficients:  # the report's and the spectrum's
+            if not lc:
+                lc.append(linear_coefficients(model()))
+            return lc[0]
+
         out.report = _timed(
-            tm, "report", lambda: RUN_FACTS.get(("report", snap.run_key), lambda: report(model()))
+            tm,
+            "report",
+            lambda: RUN_FACTS.get(
+                ("report", snap.run_key),
+                lambda: report(model(), coefficients=coefficients()),
+            ),
         )
         out.spectrum = _timed(
             tm,
             "spectrum",
             lambda: FIGURES.get(
-                snap.spectrum_key, lambda: figures.spectrum_data(model(), out.report)
+                snap.spectrum_key,
+                lambda: figures.spectrum_data(model(), out.report, coefficients=coefficients()),
             ),
         )
         out.result = _timed(

@@ -411,13 +411,14 @@ class StabilityReport:
         return "neutral (no damping)" if self.neutral else "unstable"
 
 
-def report(chain: Chain) -> StabilityReport:
+def report(chain: Chain, *, coefficients: LinearCoefficients | None = None) -> StabilityReport:
     """The linear verdict of ``chain``: largest real parts of both spectra, 1/s.
 
     ``stable`` follows the damped spectrum (docs/design.md, "Linear stability"); the
     undamped one is the paper's, shown beside it. No simulation is run.
+    ``coefficients``: as for :func:`undamped_spectrum`.
     """
-    lc = linear_coefficients(chain)
+    lc = linear_coefficients(chain) if coefficients is None else coefficients
     damped = damped_spectrum(chain, coefficients=lc)
     undamped = undamped_spectrum(chain, coefficients=lc)
     top = damped[np.argmax(damped.real)]

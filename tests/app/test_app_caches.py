@@ -28,3 +28,23 @@ def test_a_run_is_weighed_by_the_arrays_it_holds():
     run = simulate(Chain(segments=40, t_end=0.5, frames=11))
     expected = run.t.nbytes + run.stretch.nbytes + run.strain_rate.nbytes
     assert expected <= runner._nbytes(run) <= expected + 64 * 40 * 8
+
+
+def test_a_new_setting_makes_its_linear_coefficients_once_and_reuses_its_muscle(monkeypatch):
+    """The report and the spectrum share one linear_coefficients() (most of their cost),
+    and a lambda_M move builds no new Muscle (the muscle's settings are unchanged)."""
+    from muscle_core import Muscle, stability
+
+    calls = []
+
+    def counted(chain):
+        calls.append(chain.lambda_m)
+        return stability.linear_coefficients(chain)
+
+    monkeypatch.setattr(runner, "linear_coefficients", counted)
+    first = runner.Snapshot.of(1, Muscle(), Chain(lambda_m=1.2345))
+    out = runner.compute(first)
+    assert out.error is None and calls == [1.2345]
+    second = runner.Snapshot.of(2, Muscle(), Chain(lambda_m=1.2346))
+    assert second.build().muscle is first.build().muscle
+    assert second.build().muscle.chi_bm == Muscle().chi_bm

@@ -9,6 +9,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..chain import Chain
 from ..stability import (
+    LinearCoefficients,
     StabilityReport,
     damped_spectrum,
     linear_coefficients,
@@ -138,7 +139,12 @@ def _on_screen(x: Array, y: Array, span: float, keep: int) -> NDArray[np.intp]:
     return np.union1d(first, [keep])
 
 
-def spectrum_data(chain: Chain, rep: StabilityReport | None = None) -> PlotData:
+def spectrum_data(
+    chain: Chain,
+    rep: StabilityReport | None = None,
+    *,
+    coefficients: LinearCoefficients | None = None,
+) -> PlotData:
     """Columns of the eigenvalue plot: both spectra of the linearised chain, 1/s.
 
     Two closed-form spectra of 2(N-1) eigenvalues each, from :mod:`muscle_core.stability`:
@@ -146,16 +152,17 @@ def spectrum_data(chain: Chain, rep: StabilityReport | None = None) -> PlotData:
     print lacks) and the damped one (per-mode quadratic of docs/errata.md, the growth rate a
     simulation shows). Columns ``x``, ``y`` are :func:`asinh_scale` of the real and
     imaginary parts (the axes); ``re``, ``im`` the values, ``mode`` the mode number k.
-    ``rep``: the chain's :func:`~muscle_core.stability.report`, if the caller has it. A
+    ``rep``: the chain's :func:`~muscle_core.stability.report`, and ``coefficients`` its
+    :func:`~muscle_core.stability.linear_coefficients`, if the caller has them. A
     spectrum of more than :data:`SPECTRUM_MAX_POINTS` points keeps one point per
     screen cell (about a pixel), its largest real part always among them. The unstable
     half-plane Re > 0 is shaded (a static region of the spec); the title has the largest
     real parts.
     """
-    lc = linear_coefficients(chain)
+    lc = linear_coefficients(chain) if coefficients is None else coefficients
     und = undamped_spectrum(chain, coefficients=lc)
     dam = damped_spectrum(chain, coefficients=lc)
-    rep = report(chain) if rep is None else rep
+    rep = report(chain, coefficients=lc) if rep is None else rep
     n_modes = chain.segments - 1
     mode = np.concatenate([np.arange(1, n_modes + 1)] * 2).astype(float)
     limit = float(
