@@ -140,7 +140,8 @@ class Integration:
         :func:`step_through`; for CVODE, whose step counter scikit-sundae does not
         expose, its step attempts (accepted or rejected, and the few trial evaluations
         of its start-up), each seen as a new time at which it evaluates the right-hand
-        side (its Newton iterations within one attempt share that time).
+        side (its Newton iterations within one attempt share that time); for Rodas3 its
+        step attempts, accepted or rejected.
     rhs_evaluations, jacobian_evaluations : calls of the model's right-hand side and
         Jacobian. wall_time : seconds in the solver, callbacks included.
     """
