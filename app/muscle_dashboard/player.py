@@ -35,8 +35,10 @@ SPEEDS = {
 REAL_TIME = f"1{_X} (real time)"
 SLOW_MOTION = f"¼{_X} (slow motion)"
 LOOP_POLICIES = ("once", "loop", "reflect")
-#: the browser's clock ticks at most this often (25 frames a second)
-TICK_MS = 40
+#: the browser's clock ticks at most this often (40 a second). A tick is a timeout set
+#: after the last one ran, so it comes later than this on a busy page: at 40 ms, 19.0-20.3
+#: frames a second were shown (benchmarks/browser.py, software rendering)
+TICK_MS = 25
 #: frames asked for and not yet shown, at most: two, so that the next frame's request
 #: crosses the last one's answer (one would wait a round trip per frame), and no more
 #: (a queue of stale frames would lag the clock)
