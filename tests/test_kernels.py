@@ -146,3 +146,37 @@ def test_the_compiled_active_curve_is_the_published_sum_of_sines():
     assert np.abs(value - want).max() < 2e-15
     assert np.abs(slope - want_slope).max() < 1e-14 * np.abs(want_slope).max()
     assert np.all(value[(x < 0.4) | (x > 1.75)] == 0.0)
+
+
+def test_a_rodas3_numba_cannot_compile_leaves_cvode(monkeypatch):
+    """Rodas3 compiles on first use, apart from the other kernels: if numba fails on it,
+    a warning says so, method 'rodas3' is refused and 'auto' runs CVODE."""
+    real = kernels._compiled()
+
+    def broken(*args):
+        raise RuntimeError("LLVM says no")
+
+    monkeypatch.setattr(kernels, "_compiled", lambda: real._replace(rodas3=broken))
+    kernels._rodas3.cache_clear()
+    try:
+        with pytest.warns(RuntimeWarning, match="LLVM says no.*'rodas3' is not available"):
+            assert kernels._rodas3() is None
+        chain = Chain(Muscle(), segments=17, lambda_m=1.15)
+        assert simulate(chain, method="auto").method == "cvode-band"
+        with pytest.raises(ValueError, match="method 'rodas3' needs the compiled chain"):
+            simulate(chain, method="rodas3")
+    finally:
+        kernels._rodas3.cache_clear()
+    monkeypatch.undo()
+    assert simulate(Chain(Muscle(), segments=17), method="auto").method == "rodas3"
+
+
+def test_a_cvode_run_does_not_compile_rodas3(monkeypatch):
+    kernels._rodas3.cache_clear()
+    try:
+        assert simulate(Chain(Muscle(), segments=17)).method == "cvode-band"
+        assert kernels._rodas3.cache_info().currsize == 0
+        assert simulate(Chain(Muscle(), segments=40), method="auto").method == "cvode-band"
+        assert kernels._rodas3.cache_info().currsize == 0
+    finally:
+        kernels._rodas3.cache_clear()

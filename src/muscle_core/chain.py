@@ -19,13 +19,14 @@ runs either.
 from __future__ import annotations
 
 import math
+from functools import cached_property
 
 import numpy as np
 import param
 from numpy.typing import NDArray
 
 from .integrate import LBAND, UBAND, Integration, integrate
-from .kernels import chain_rhs, chain_rodas3, chain_slopes
+from .kernels import Run, chain_rhs, chain_rodas3, chain_slopes
 from .muscle import HillForce, Muscle
 from .runcontrol import Status, Watch
 
@@ -152,8 +153,14 @@ class ChainODE:
         # the same formulas compiled, for the sfu curves (kernels; None: numpy below)
         self._compiled = chain_rhs(mu, self.lambda_m, self.eps0, self.gain) if compiled else None
         self._slopes = chain_slopes(mu, self.lambda_m, self.gain) if compiled else None
-        #: the whole run compiled (method "rodas3"), or None
-        self.rodas3 = chain_rodas3(mu, self.lambda_m, self.eps0, self.gain) if compiled else None
+        self._muscle = mu if compiled else None
+
+    @cached_property
+    def rodas3(self) -> Run | None:
+        """The whole run compiled (method "rodas3"), or None; compiled on first use."""
+        if self._muscle is None:
+            return None
+        return chain_rodas3(self._muscle, self.lambda_m, self.eps0, self.gain)
 
     # -- helpers ---------------------------------------------------------------------
     def stretch_rate(self, y: Array) -> tuple[Array, Array]:

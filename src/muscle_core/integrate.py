@@ -180,7 +180,7 @@ def integrate(
     if method not in METHODS:
         raise ValueError(f"method must be one of {', '.join(METHODS)}; got {method!r}")
     if method == "auto":
-        small = getattr(ode, "rodas3", None) is not None and ode.size <= AUTO_RODAS3_MAX_SIZE
+        small = ode.size <= AUTO_RODAS3_MAX_SIZE and getattr(ode, "rodas3", None) is not None
         method = "rodas3" if small else "cvode"
     watch = watch if watch is not None else Watch(DEFAULT_MAX_STEPS)
     layout = BandLayout(ode.size)

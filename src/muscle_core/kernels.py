@@ -356,8 +356,36 @@ def enabled() -> bool:
 
 def warm() -> None:
     """Compile (or load from numba's cache) now, so that a server's first run does not
-    wait for it (:func:`chain_rhs` does the same on first use)."""
+    wait for it (:func:`chain_rhs` and :func:`chain_rodas3` do the same on first use)."""
     _compiled()
+    _rodas3()
+
+
+@functools.cache
+def _rodas3() -> Callable[..., tuple[int, int]] | None:
+    """The Rodas3 kernel, compiled on first use: it takes longer than the other three
+    together (a fresh process's first run compiled all four in 7.9 s, the other three in
+    3.2 s), and a CVODE run does not need it. None
+    where the kernels are off, or if numba fails on it (a warning says so)."""
+    kernel = _compiled()
+    if kernel is None:
+        return None
+    from .muscle import Muscle
+
+    try:
+        kernel.rodas3(
+            np.zeros(4), np.zeros(5), np.array([0.0, 0.1]), 1, np.zeros((2, 4)), np.ones(4),
+            1e-4, 1, *_arguments(Muscle(), 1.0, 1.0, 1.0), *_derivatives(Muscle()),
+        )  # fmt: skip
+    except Exception as exc:  # a broken numba or LLVM must not stop a run
+        warnings.warn(
+            f"muscle_core.kernels: numba could not compile the Rodas3 run "
+            f"({type(exc).__name__}: {exc}); method 'rodas3' is not available",
+            RuntimeWarning,
+            stacklevel=2,
+        )
+        return None
+    return kernel.rodas3
 
 
 @functools.cache
@@ -415,11 +443,6 @@ def _first_call(kernel: _Kernels) -> None:
     kernel.rhs(y, np.empty(4), *args)
     kernel.slopes(y, np.empty(3), np.empty(3), *args, *_derivatives(Muscle()))
     kernel.static_slope(np.ones(2), np.empty(2), *args[:3], *_derivatives(Muscle()))
-    state = np.zeros(5)
-    kernel.rodas3(
-        np.zeros(4), state, np.array([0.0, 0.1]), 1, np.zeros((2, 4)), np.ones(4), 1e-4, 1,
-        *args, *_derivatives(Muscle()),
-    )  # fmt: skip
 
 
 def _arguments(muscle: Muscle, lambda_m: float, eps0: float, gain: float) -> tuple[Array, ...]:
@@ -504,10 +527,11 @@ def chain_rodas3(muscle: Muscle, lambda_m: float, eps0: float, gain: float) -> R
     """The chain integrated by Rodas3 (:mod:`.rosenbrock`) in one compiled loop, with the
     right-hand side of :func:`chain_rhs` and the exact Jacobian of :func:`chain_slopes`;
     None where they do not apply. :func:`muscle_core.integrate.integrate` drives it."""
-    kernel = _compiled()
-    if kernel is None or not _applies(muscle):
+    if not _applies(muscle):
         return None
-    f = kernel.rodas3
+    f = _rodas3()
+    if f is None:
+        return None
     args = (*_arguments(muscle, lambda_m, eps0, gain), *_derivatives(muscle))
 
     def run(
