@@ -378,14 +378,18 @@ def _rodas3() -> Callable[..., tuple[int, int]] | None:
             1e-4, 1, *_arguments(Muscle(), 1.0, 1.0, 1.0), *_derivatives(Muscle()),
         )  # fmt: skip
     except Exception as exc:  # a broken numba or LLVM must not stop a run
-        warnings.warn(
-            f"muscle_core.kernels: numba could not compile the Rodas3 run "
-            f"({type(exc).__name__}: {exc}); method 'rodas3' is not available",
-            RuntimeWarning,
-            stacklevel=2,
-        )
+        _warn("the Rodas3 run", exc, "method 'rodas3' is not available")
         return None
     return kernel.rodas3
+
+
+def _warn(what: str, exc: Exception, instead: str) -> None:
+    warnings.warn(
+        f"muscle_core.kernels: numba could not compile {what} ({type(exc).__name__}: {exc}); "
+        f"{instead}",
+        RuntimeWarning,
+        stacklevel=3,
+    )
 
 
 @functools.cache
@@ -406,12 +410,7 @@ def _compiled() -> _Kernels | None:
             kernel = _jit(numba, nogil=True)
         _first_call(kernel)
     except Exception as exc:  # a broken numba or LLVM must not stop a run
-        warnings.warn(
-            f"muscle_core.kernels: numba could not compile the chain's right-hand side "
-            f"({type(exc).__name__}: {exc}); the numpy path is used",
-            RuntimeWarning,
-            stacklevel=2,
-        )
+        _warn("the chain's right-hand side", exc, "the numpy path is used")
         return None
     return kernel
 

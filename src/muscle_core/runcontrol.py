@@ -79,18 +79,22 @@ class Watch:
         #: None while running; set once the run must stop
         self.status: Status | None = None
 
+    def _stop(self) -> Status | None:
+        """Why the run must stop now (steps, wall time, cancel), or None."""
+        if self.steps >= self.max_steps:
+            return Status.BUDGET
+        if self.deadline is not None and time.perf_counter() > self.deadline:
+            return Status.BUDGET
+        if self._cancelled is not None and self._cancelled():
+            return Status.CANCELLED
+        return None
+
     def tick(self) -> Status | None:
         """Count one step attempt; the Status to stop with, or None to go on."""
-        if self.status is not None:
-            return self.status
-        if self.steps >= self.max_steps:
-            self.status = Status.BUDGET
-        elif self.deadline is not None and time.perf_counter() > self.deadline:
-            self.status = Status.BUDGET
-        elif self._cancelled is not None and self._cancelled():
-            self.status = Status.CANCELLED
-        else:
-            self.steps += 1  # an attempt that goes ahead
+        if self.status is None:
+            self.status = self._stop()
+            if self.status is None:
+                self.steps += 1  # an attempt that goes ahead
         return self.status
 
     def allowance(self, most: int) -> int:
@@ -103,12 +107,7 @@ class Watch:
         the Status to stop with, or None to go on (the budget, the wall time, cancel)."""
         self.steps += attempts
         if self.status is None:
-            if self.steps >= self.max_steps:
-                self.status = Status.BUDGET
-            elif self.deadline is not None and time.perf_counter() > self.deadline:
-                self.status = Status.BUDGET
-            elif self._cancelled is not None and self._cancelled():
-                self.status = Status.CANCELLED
+            self.status = self._stop()
         return self.status
 
     def stop_message(self, t_reached: float, t_end: float, frames: int, of: int) -> str:
