@@ -180,3 +180,17 @@ def test_a_cvode_run_does_not_compile_rodas3(monkeypatch):
         assert kernels._rodas3.cache_info().currsize == 0
     finally:
         kernels._rodas3.cache_clear()
+
+
+def test_compiling_is_not_counted_against_a_runs_wall_time(tmp_path):
+    """A fresh process with an empty numba cache: its first CVODE run and its first Rodas3
+    run (each compiling for seconds) finish within a 1-s wall-time budget."""
+    code = (
+        "from muscle_core import Chain, simulate\n"
+        "a = simulate(Chain(), wall_time=1.0)\n"
+        "b = simulate(Chain(), method='rodas3', wall_time=1.0)\n"
+        "print(int(a.status), int(b.status), b.method)\n"
+    )
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert out.stdout.split() == ["0", "0", "rodas3"], out.stderr

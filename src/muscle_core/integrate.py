@@ -59,6 +59,7 @@ __all__ = [
     "Integration",
     "integrate",
     "step_through",
+    "wants_rodas3",
 ]
 
 Array = NDArray[np.float64]
@@ -180,7 +181,7 @@ def integrate(
     if method not in METHODS:
         raise ValueError(f"method must be one of {', '.join(METHODS)}; got {method!r}")
     if method == "auto":
-        small = ode.size <= AUTO_RODAS3_MAX_SIZE and getattr(ode, "rodas3", None) is not None
+        small = wants_rodas3(method, ode.size) and getattr(ode, "rodas3", None) is not None
         method = "rodas3" if small else "cvode"
     watch = watch if watch is not None else Watch(DEFAULT_MAX_STEPS)
     layout = BandLayout(ode.size)
@@ -300,6 +301,11 @@ def _cvode(ode, layout, t_eval, y0, rtol, atol, watch, counts):
 #: a compiled Rodas3 call makes RODAS3_CHUNK / (unknowns) step attempts at most before
 #: the budget and the cancel hook are looked at again (50 at N = 1000: about 15 ms)
 RODAS3_CHUNK = 100_000
+
+
+def wants_rodas3(method: str, size: int) -> bool:
+    """Whether ``method`` runs Rodas3 on a system of ``size`` unknowns where it can."""
+    return method == "rodas3" or (method == "auto" and size <= AUTO_RODAS3_MAX_SIZE)
 
 
 def _rodas3(ode, t_eval, y0, rtol, atol, watch, counts):

@@ -354,11 +354,13 @@ def enabled() -> bool:
     return _compiled() is not None
 
 
-def warm() -> None:
+def warm(rodas3: bool = True) -> None:
     """Compile (or load from numba's cache) now, so that a server's first run does not
-    wait for it (:func:`chain_rhs` and :func:`chain_rodas3` do the same on first use)."""
+    wait for it (:func:`chain_rhs` and :func:`chain_rodas3` do the same on first use);
+    ``rodas3=False``: the other kernels only."""
     _compiled()
-    _rodas3()
+    if rodas3:
+        _rodas3()
 
 
 @functools.cache

@@ -18,9 +18,11 @@ from typing import TYPE_CHECKING, overload
 import numpy as np
 from numpy.typing import NDArray
 
+from . import kernels
 from .chain import DEFAULT_RTOL, MAX_SEGMENTS, Chain, solve_inertial
 from .chain import default_atol as inertial_atol
 from .integrate import METHODS as INERTIAL_METHODS
+from .integrate import wants_rodas3
 from .muscle import HillForce
 from .overdamped import DEFAULT_RTOL as OVERDAMPED_RTOL
 from .overdamped import METHODS as OVERDAMPED_METHODS
@@ -200,6 +202,10 @@ def simulate(
         watch = Watch(max_steps, wall_time, cancel)
         return run_experiment(chain, method=method, rtol=rtol, atol=atol, watch=watch)
     method, rtol, atol = _checked(chain, method, rtol, atol, max_steps, wall_time, cancel)
+    if chain.model == "inertial":
+        # numba compiles a kernel on its first use in a process (seconds, once): before
+        # the run's clock starts, which would otherwise stop a short budget's first run
+        kernels.warm(rodas3=wants_rodas3(method, 2 * (chain.segments - 1)))
     watch = Watch(max_steps, wall_time, cancel)  # the wall time counts from here
     if chain.model == "overdamped":
         run, lam, rate = solve_overdamped(chain, rtol=rtol, atol=atol, watch=watch)
