@@ -7,7 +7,7 @@ panel. Everything is cached process-wide by what it depends on: the force-length
 the dips and the critical chi_BM by the muscle alone (a lambda_M move recomputes only the
 marker), the spectrum by muscle, lambda_M and N, the run and what is read from it (the
 stability report, the verdict, the measured growth rate) by every setting. A setting
-that some session asked for before costs look-ups only (0.04 ms against 11 ms for a
+that some session asked for before costs look-ups only (0.04 ms against 5 ms for a
 new lambda_M at N = 17): a class moves the same sliders over the same grids. Cached
 columns are shared objects, and a live figure re-sends only the layers whose columns
 changed. :func:`compute_map` makes the stability map, which depends on neither lambda_M

@@ -299,7 +299,7 @@ def _cvode(ode, layout, t_eval, y0, rtol, atol, watch, counts):
 
 
 #: a compiled Rodas3 call makes RODAS3_CHUNK / (unknowns) step attempts at most before
-#: the budget and the cancel hook are looked at again (50 at N = 1000: about 15 ms)
+#: the budget and the cancel hook are looked at again (50 at N = 1000: about 20 ms)
 RODAS3_CHUNK = 100_000
 
 
