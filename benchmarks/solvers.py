@@ -264,7 +264,7 @@ def scipy_methods(segments: int, t_end: float) -> dict:
     chain = Chain(segments=segments, t_end=t_end)
     ref = simulate(chain, rtol=REF_RTOL, atol=REF_ATOL)
     rows = {}
-    for method in METHODS:
+    for method in (m for m in METHODS if m != "auto"):  # auto is a choice between two
         r = simulate(chain, method=method)
         times = _common.timed_runs(lambda m=method: simulate(chain, method=m), 10, warmup=0)
         rows[method] = {
