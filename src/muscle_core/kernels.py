@@ -119,8 +119,8 @@ def _active_py(lam, p, fa):  # pragma: no cover - compiled by numba
     """(F_A, F_A') at ``lam``: zero outside [l_min, l_max], inside the Taylor polynomial
     of F_A about the centre of ``lam``'s interval (:func:`_active_table`), by Horner's
     rule with its derivative alongside."""
-    lo, scale = p[5], p[10]
-    if not (lo <= lam <= p[6]):
+    lo, scale = p[_FA_LO], p[_FA_SCALE]
+    if not (lo <= lam <= p[_FA_HI]):
         return 0.0, 0.0
     j = min(int((lam - lo) * scale), fa.shape[0] - 1)
     dx = lam - (lo + (j + 0.5) / scale)
@@ -210,9 +210,15 @@ def _static_slope_py(x, out, p, fa, fv, dfv, dfp):  # pragma: no cover - compile
         out[i] = _slopes_at(x[i], 0.0, p, fa, fv, dfv, dfp)[0]
 
 
-# Rodas3's constants (muscle_core.rosenbrock), as literals the compiled loop folds in
+# Rodas3's tableau (muscle_core.rosenbrock, whose order conditions the tests check), as
+# constants the compiled loop folds in. Stage 2 has stage 1's argument (A21 = 0: no new
+# f), and the new state is stage 4's argument plus K4 (M = A4 + e4: stiffly accurate),
+# with K4 the error estimate (E = e4); the loop relies on the three.
 _G = rosenbrock.GAMMA
+(_A21,), (_A31, _A32), (_A41, _A42, _A43) = rosenbrock.A
 (_C21,), (_C31, _C32), (_C41, _C42, _C43) = rosenbrock.C
+assert _A21 == 0.0
+assert rosenbrock.M == (_A41, _A42, _A43, 1.0) and rosenbrock.E == (0.0, 0.0, 0.0, 1.0)
 _EXPONENT = -1.0 / rosenbrock.ERROR_ORDER
 #: the step-size controller's bounds and safety factor (Hairer and Wanner's, KPP's)
 _FAC_MIN, _FAC_MAX, _SAFETY = 0.2, 6.0, 0.9
@@ -299,13 +305,13 @@ def _rodas3_py(  # pragma: no cover - compiled by numba
                 k2[i] = f0[i] + _C21 * inv * k1[i]  # stage 2 has stage 1's argument
             _band_solve(g, n, _KL, _KU, piv, k2)
             for i in range(n):
-                ys[i] = y[i] + 2.0 * k1[i]
+                ys[i] = y[i] + _A31 * k1[i] + _A32 * k2[i]
             _rhs(ys, fs, p, fa, fv, fp)
             for i in range(n):
                 k3[i] = fs[i] + inv * (_C31 * k1[i] + _C32 * k2[i])
             _band_solve(g, n, _KL, _KU, piv, k3)
             for i in range(n):
-                ys[i] = y[i] + 2.0 * k1[i] + k3[i]
+                ys[i] = y[i] + _A41 * k1[i] + _A42 * k2[i] + _A43 * k3[i]
             _rhs(ys, fs, p, fa, fv, fp)
             state[3] += 2.0
             for i in range(n):
@@ -313,7 +319,7 @@ def _rodas3_py(  # pragma: no cover - compiled by numba
             _band_solve(g, n, _KL, _KU, piv, k4)
             total = 0.0
             for i in range(n):
-                new = ys[i] + k4[i]  # y + 2 K1 + K3 + K4 (M = 2, 0, 1, 1); E = K4
+                new = ys[i] + k4[i]  # M = A4 + e4; the error estimate E K = K4
                 scale = atol[i] + rtol * max(abs(y[i]), abs(new))
                 total += (k4[i] / scale) ** 2
             err = math.sqrt(total / n)
