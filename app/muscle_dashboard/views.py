@@ -194,6 +194,10 @@ class StatusView:
             css_classes=["status-panel"],
             width=width,
             styles={"font-size": "1.05em"},
+            # Panel gives the content the model's width; the column is narrower on a
+            # laptop (--side-width: 369 px at 1366): the content follows the column, so
+            # the table wraps instead of running past the window's edge
+            stylesheets=[":host > div { width: 100% !important; }"],
             run_scripts=False,
         )
 

@@ -66,6 +66,18 @@ LINE_WIDTHS = """() => {
 
 # The views' headings on screen (a heading Div, or a Div that starts with one): text,
 # left, top.
+#: the right edge of the status's table (px), through the shadow roots
+STATUS_RIGHT = """() => {
+  const find = (root) => {
+    for (const el of root.querySelectorAll("*")) {
+      if (el.tagName === "TABLE" && el.classList.contains("status-table")) return el;
+      if (el.shadowRoot) { const t = find(el.shadowRoot); if (t) return t; }
+    }
+    return null;
+  };
+  const t = find(document);
+  return t ? t.getBoundingClientRect().right : null;
+}"""
 HEADINGS = """() => {
   const out = [];
   const walk = (v) => {
@@ -151,6 +163,10 @@ def test_the_named_views_are_all_inside_the_viewport(browser, server, viewport):
         assert len(sizes) >= 6 and all(px is not None and px >= 16 for _, px in sizes), sizes
         label = page.locator(".ctl-lambda_m label").first
         assert float(label.evaluate("(el) => parseFloat(getComputedStyle(el).fontSize)")) >= 16
+        # the status's text wraps in its column, not past the window's edge (at 1366 px
+        # its table was 520 px wide in a 369-px column and the rows were cut off)
+        right = page.evaluate(STATUS_RIGHT)
+        assert right is not None and right <= viewport["width"], right
         # thicker lines than the paper figures' 2 px total curve
         assert max(page.evaluate(LINE_WIDTHS)) >= 3
         # letters in reading order: (a)-(d) on the first tab, (e) and (f) on the next
