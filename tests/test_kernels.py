@@ -163,7 +163,7 @@ def test_a_rodas3_numba_cannot_compile_leaves_cvode(monkeypatch):
             assert kernels._rodas3() is None
         chain = Chain(Muscle(), segments=17, lambda_m=1.15)
         assert simulate(chain, method="auto").method == "cvode-band"
-        with pytest.raises(ValueError, match="method 'rodas3' needs the compiled chain"):
+        with pytest.raises(ValueError, match="method 'rodas3' could not be compiled by numba here"):
             simulate(chain, method="rodas3")
     finally:
         kernels._rodas3.cache_clear()

@@ -169,5 +169,5 @@ def test_a_state_that_is_not_finite_fails_with_a_message():
 
 def test_rodas3_needs_the_compiled_chain():
     chain = Chain(Muscle(curves="thelen2003"), segments=5)
-    with pytest.raises(ValueError, match="method 'rodas3' needs the compiled chain"):
+    with pytest.raises(ValueError, match="method 'rodas3' is compiled for the sfu curves only"):
         simulate(chain, method="rodas3")

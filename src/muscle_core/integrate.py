@@ -308,13 +308,22 @@ def wants_rodas3(method: str, size: int) -> bool:
     return method == "rodas3" or (method == "auto" and size <= AUTO_RODAS3_MAX_SIZE)
 
 
+def _why_no_rodas3(ode: BandedODE) -> str:
+    from . import kernels
+
+    if not hasattr(ode, "rodas3"):
+        return "integrates the isometric chain only, not this system"
+    if not kernels.enabled():
+        return "needs numba (installed, and MUSCLE_CORE_JIT not 0)"
+    if not kernels.rodas3_enabled():
+        return "could not be compiled by numba here (its warning says why)"
+    return "is compiled for the sfu curves only"
+
+
 def _rodas3(ode, t_eval, y0, rtol, atol, watch, counts):
     run = getattr(ode, "rodas3", None)
     if run is None:
-        raise ValueError(
-            "method 'rodas3' needs the compiled chain (numba installed, MUSCLE_CORE_JIT not "
-            "0, the sfu curves, the isometric chain); use method 'cvode'"
-        )
+        raise ValueError(f"method 'rodas3' {_why_no_rodas3(ode)}; use method 'cvode'")
     # fresh, writable float arrays: the types the kernel was compiled for (kernels.warm)
     t_eval = np.array(t_eval, float)
     n = ode.size

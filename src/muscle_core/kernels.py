@@ -47,7 +47,15 @@ from .curves import PiecewisePolynomial, SFUActiveForceLength
 if TYPE_CHECKING:
     from .muscle import Muscle
 
-__all__ = ["chain_rhs", "chain_rodas3", "chain_slopes", "enabled", "static_slope", "warm"]
+__all__ = [
+    "chain_rhs",
+    "chain_rodas3",
+    "chain_slopes",
+    "enabled",
+    "rodas3_enabled",
+    "static_slope",
+    "warm",
+]
 
 Array = NDArray[np.float64]
 RHS = Callable[[Array, Array], None]
@@ -358,6 +366,12 @@ class _Kernels(NamedTuple):
 def enabled() -> bool:
     """Whether the compiled path is available (numba importable, MUSCLE_CORE_JIT not 0)."""
     return _compiled() is not None
+
+
+def rodas3_enabled() -> bool:
+    """Whether the compiled Rodas3 run is available (:func:`enabled`, and numba compiled
+    it); compiles it if not done yet."""
+    return _rodas3() is not None
 
 
 def warm(rodas3: bool = True) -> None:
