@@ -8,7 +8,7 @@ the server process for a class (after the first page).
 from contextlib import nullcontext
 
 import panel as pn
-from muscle_dashboard import bokeh_fixes, server, urlstate
+from muscle_dashboard import bokeh_fixes, bokehjs_fixes, server, urlstate
 from muscle_dashboard.dashboard import Dashboard
 from panel.io.resources import get_dist_path
 
@@ -33,6 +33,8 @@ with doc.models.freeze() if doc is not None else nullcontext():
     dash.template().servable(title="muscle-core", location=location)
     if doc is not None:
         doc.js_on_event("document_ready", dash.presentation)  # its key (P), page-wide
+        # every plot paint restyled each renderer: docs/upstream-bokehjs-position-stylesheets.md
+        bokehjs_fixes.install(doc)
 if dash.build_live is not None:
     # the live figures one per turn of the loop, then onto the page: other sessions'
     # messages are handled between the steps of this page's build (Dashboard.defer_figures)

@@ -3,6 +3,7 @@
 import json
 import re
 
+import bokeh
 import pytest
 from bokeh.core.has_props import HasProps
 from bokeh.core.property.descriptors import UnsetValueError
@@ -145,3 +146,27 @@ def test_an_unchecked_bokeh_or_the_switch_leaves_bokeh_alone(bokeh_own, monkeypa
     assert bf.install() is False and not bf.installed()
     monkeypatch.delenv("MUSCLE_DASHBOARD_BOKEH_FIXES")
     assert bf.install() is True and bf.installed()
+
+
+def test_the_browser_fix_is_added_to_the_page_unless_switched_off(monkeypatch):
+    from bokeh.models import CustomJS
+    from muscle_dashboard import bokehjs_fixes
+
+    def ready(doc: Document) -> list[dict]:  # the page's document_ready callbacks, as sent
+        callbacks = doc.to_json().content.get("callbacks", {"entries": []})
+        entries = dict(callbacks["entries"])
+        return entries.get("document_ready", [])
+
+    doc = Document()
+    assert bokehjs_fixes.install(doc)
+    (callback,) = ready(doc)
+    assert callback["name"] == CustomJS.__name__
+    assert "InlineStyleSheet" in callback["attributes"]["code"]
+    # the browser applies it only to the BokehJS it was checked on: this Bokeh's
+    assert callback["attributes"]["args"]["entries"] == [("checked", list(bokehjs_fixes.CHECKED))]
+    assert bokeh.__version__ in bokehjs_fixes.CHECKED
+
+    monkeypatch.setenv("MUSCLE_DASHBOARD_BOKEH_FIXES", "0")
+    off = Document()
+    assert not bokehjs_fixes.install(off)
+    assert ready(off) == []

@@ -311,3 +311,84 @@ def test_an_answer_is_not_echoed_back_and_the_address_follows(page, server):
         ]
         assert attrs == ["value"], (value, attrs)
     assert page.console_errors == []
+
+
+# For each plot on the page: how many times a repaint rewrote its renderers' position
+# stylesheets (BokehJS's update_position), observed on the <style> elements themselves.
+POSITION_WRITES = """async () => {
+  const all = [], seen = new Set();
+  const walk = (v) => {
+    if (!v || seen.has(v)) return;
+    seen.add(v); all.push(v);
+    for (const c of (v.child_views ?? [])) walk(c);
+  };
+  for (const r of Object.values(Bokeh.index)) walk(r);
+  const plots = all.filter((v) => v.model && v.frame && v.canvas_view && v.is_displayed);
+  const out = [];
+  for (const plot of plots) {
+    const sheets = plot.computed_renderer_views.map((r) => r.position?.el).filter(Boolean);
+    let writes = 0;
+    const observer = new MutationObserver((records) => { writes += records.length; });
+    const what = {childList: true, characterData: true, subtree: true};
+    for (const el of sheets) observer.observe(el, what);
+    plot.request_paint();  // every renderer paints (and places its element)
+    await new Promise((r) => requestAnimationFrame(() => setTimeout(r, 50)));
+    observer.disconnect();
+    out.push({sheets: sheets.length, writes,
+              texts: sheets.map((el) => el.textContent.includes(":host")).every(Boolean)});
+  }
+  return out;
+}"""
+
+
+def test_a_repaint_does_not_rewrite_the_renderers_position_stylesheets(page, server):
+    # BokehJS 3.9 rewrote every renderer's position <style> at every paint, which
+    # restyled each renderer's element once per paint (bokehjs_fixes)
+    open_page(page, server)
+    wait_verdict(page, "splits")
+    plots = page.evaluate(POSITION_WRITES)
+    assert len(plots) >= 3, plots
+    for plot in plots:
+        assert plot["sheets"] >= 5 and plot["texts"], plot
+        assert plot["writes"] == 0, plot
+    assert page.evaluate("() => window.__muscle_same_css") is True
+
+
+def test_a_changed_position_stylesheet_is_still_written(page, server):
+    open_page(page, server)
+    page.wait_for_function("() => window.__muscle_same_css === true")
+    # a sheet of BokehJS's own kind: the same text is skipped, a new one written
+    texts = page.evaluate(
+        """() => {
+      const sheet = new (Bokeh.require("core/dom").InlineStyleSheet)(":host { left: 1px; }");
+      const node = sheet.el.firstChild;
+      sheet.replace(":host { left: 1px; }");
+      const same = sheet.el.firstChild === node;
+      sheet.replace(":host { left: 2px; }");
+      return [same, sheet.css];
+    }"""
+    )
+    assert texts == [True, ":host { left: 2px; }"]
+    # and a narrower window still narrows the plots' renderers (their position sheets)
+    before = page.evaluate(AXIS_WIDTHS)
+    page.set_viewport_size({"width": 1200, "height": 900})
+    page.wait_for_function(f"(w) => ({AXIS_WIDTHS})()[0] < w[0] - 50", arg=before)
+    after = page.evaluate(AXIS_WIDTHS)
+    assert len(after) == len(before) >= 3, (before, after)
+    assert all(a < b - 50 for a, b in zip(after, before, strict=True)), (before, after)
+
+
+# For each plot, the width of its x axis's element as laid out (its position sheet gives
+# it its size).
+AXIS_WIDTHS = """() => {
+  const all = [], seen = new Set();
+  const walk = (v) => {
+    if (!v || seen.has(v)) return;
+    seen.add(v); all.push(v);
+    for (const c of (v.child_views ?? [])) walk(c);
+  };
+  for (const r of Object.values(Bokeh.index)) walk(r);
+  return all.filter((v) => v.model && v.frame && v.canvas_view && v.is_displayed)
+            .map((v) => v.computed_renderer_views.find((r) => r.model.type === "LinearAxis"))
+            .map((axis) => Math.round(axis.el.getBoundingClientRect().width));
+}"""

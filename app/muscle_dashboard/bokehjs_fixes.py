@@ -1,0 +1,56 @@
+"""A contained fix for a cost that BokehJS 3.9 pays in the browser on every plot paint.
+
+Every renderer of a plot (each glyph renderer, axis, grid, title, legend) has a small
+``<style>`` of its own that places its element: ``RendererView.paint`` calls
+``update_position``, which sets that stylesheet's text (``InlineStyleSheet._update``:
+``el.textContent = css``) on *every* paint, the same text or not. A rewritten sheet
+marks its element's style dirty, and the renderer's visuals then read their CSS
+properties (``VisualProperties._get_css_value``: ``getComputedStyle``), which restyles
+the element at once. In Debian's Chromium, traced during a lambda_M drag at N = 17
+(benchmarks/browser_profile.py --case drag), that was 85 style recalculations of one
+element each, 0.5-1.5 ms apiece, some 15-23 ms of every ~60-ms paint of the three
+plots; with same-text writes skipped, none of them (each frame's style time 6-8 ms).
+
+The fix skips a write whose text is the sheet's text already; a new text is written as
+before. It is installed in the page when its document is ready (:func:`install`), only
+on the BokehJS versions it was checked on (:data:`CHECKED`, read in the browser from
+``Bokeh.version``), and not at all with ``MUSCLE_DASHBOARD_BOKEH_FIXES=0`` (as
+:mod:`.bokeh_fixes`). It reaches BokehJS through ``Bokeh.require("core/dom")``, which is
+not a public API: hence the version gate. The upstream report:
+docs/upstream-bokehjs-position-stylesheets.md.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+from bokeh.models import CustomJS
+
+__all__ = ["CHECKED", "SAME_TEXT", "install"]
+
+#: BokehJS versions the fix was checked on (their InlineStyleSheet._update is one line)
+CHECKED = ("3.9.2",)
+
+#: the page's script; ``checked``: CHECKED. Sets window.__muscle_same_css to whether the
+#: fix is in use (the tests read it).
+SAME_TEXT = """
+const Sheet = checked.includes(Bokeh.version) ? Bokeh.require("core/dom").InlineStyleSheet : null;
+if (Sheet != null && !Sheet.prototype.__muscle_same_text) {
+  const write = Sheet.prototype._update;
+  Sheet.prototype._update = function (css) {
+    if (this.el.textContent !== css) write.call(this, css);
+  };
+  Sheet.prototype.__muscle_same_text = true;
+}
+window.__muscle_same_css = Sheet != null;
+"""
+
+
+def install(doc: Any) -> bool:
+    """Install the fix in ``doc``'s page when it is ready; returns whether it was added
+    (False with MUSCLE_DASHBOARD_BOKEH_FIXES=0; the version gate is the browser's)."""
+    if os.environ.get("MUSCLE_DASHBOARD_BOKEH_FIXES", "1").strip() == "0":
+        return False
+    doc.js_on_event("document_ready", CustomJS(args={"checked": list(CHECKED)}, code=SAME_TEXT))
+    return True
