@@ -164,6 +164,7 @@ class Server:
                 "PANEL_PORT": str(self.port),
                 "PANEL_ADDRESS": "127.0.0.1",
                 "PANEL_ALLOW_WEBSOCKET_ORIGIN": f"127.0.0.1:{self.port}",
+                **EXTRA_ENV,
             },
         )
         if mode == "lab":
@@ -253,6 +254,8 @@ class Server:
 #: --backend: the Bokeh output backend forced on every plot after a page has loaded
 #: (None: as the app draws them)
 BACKEND: str | None = None
+#: more environment for the server (benchmarks/browser_profile.py --unminified)
+EXTRA_ENV: dict[str, str] = {}
 
 
 class Page:

@@ -14,7 +14,8 @@ benchmarks/results/browser_profile_<target>_<case>_<backend>.json.
 
 Cases: ``lambda`` (lambda_M typed at N = 17), ``chi`` (chi_BM typed 0 -> 0.004),
 ``segments`` (N typed 17 -> 21), ``split1000`` (N typed 1000 at lambda_M = 1.15: a split
-run), ``play`` (5 s of the animation at N = 17).
+run), ``play`` (5 s of the animation at N = 17), ``drag`` (lambda_M dragged to 1.22 in 0.3 s,
+as benchmarks/browser.py drags it; also lists the main thread's tasks over 3 ms).
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import collections
+import json
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -29,7 +31,7 @@ from typing import Any
 import _common
 import browser as bench
 
-CASES = ("lambda", "chi", "segments", "split1000", "play")
+CASES = ("lambda", "chi", "segments", "split1000", "play", "drag")
 
 
 def _origin(url: str) -> str:
@@ -115,6 +117,14 @@ async def profile_case(target: bench.Target, args: argparse.Namespace) -> dict[s
                     await asyncio.sleep(5.0)
                     await page.page.locator(f"{player}.pause").first.click()
                     result: dict[str, Any] = {"seconds": 5.0}
+                elif args.case == "drag":
+                    result = await bench.measure(
+                        page,
+                        lambda: page.drag_to("lambda_m", 1.22, 0.3),
+                        kind="pointerup",
+                        quiet_ms=args.quiet,
+                        condition=bench._near("lambda_m"),
+                    )
                 else:
                     control, value = {
                         "lambda": ("lambda_m", 1.2),
@@ -135,8 +145,11 @@ async def profile_case(target: bench.Target, args: argparse.Namespace) -> dict[s
             finally:
                 await browser.close()
     result["backends"] = loaded["backends"]
+    if args.raw:
+        Path(args.raw).write_text(json.dumps(profile))
     result["profile"] = summarise(profile, args.top)
     result["main_thread"] = main_thread(trace_path)
+    result["long_tasks"] = long_tasks(trace_path, result.get("t_user"))
     return result
 
 
@@ -162,7 +175,6 @@ TIMELINE = {
 
 def main_thread(path: Path) -> dict[str, float]:
     """ms of the renderer's main thread by kind (style, layout, paint, script, GC)."""
-    import json
 
     events = json.loads(path.read_text())
     events = events.get("traceEvents", events) if isinstance(events, dict) else events
@@ -186,6 +198,50 @@ def main_thread(path: Path) -> dict[str, float]:
     return dict(out.most_common())
 
 
+def long_tasks(path: Path, t_user: float | None, over_ms: float = 3.0) -> list[list[Any]]:
+    """The renderer main thread's tasks longer than ``over_ms``: [start ms from the first
+    task, ms, the kinds inside (ms each)]; with ``t_user`` (page clock) the start counts
+    from the user's input instead (navigationStart is the page clock's zero)."""
+
+    events = json.loads(path.read_text())
+    events = events.get("traceEvents", events) if isinstance(events, dict) else events
+    main = {
+        (e["pid"], e["tid"])
+        for e in events
+        if e.get("name") == "thread_name" and e.get("args", {}).get("name") == "CrRendererMain"
+    }
+    nav = [
+        e["ts"]
+        for e in events
+        if e.get("name") == "navigationStart" and (e.get("pid"), e.get("tid")) in main
+    ]
+    ev = [e for e in events if (e.get("pid"), e.get("tid")) in main and e.get("ph") == "X"]
+    tasks = sorted(
+        (e for e in ev if e["name"] in ("RunTask", "ThreadControllerImpl::RunTask")),
+        key=lambda e: e["ts"],
+    )
+    if not tasks:
+        return []
+    zero = nav[-1] + t_user * 1e3 if nav and t_user is not None else tasks[0]["ts"]
+    out = []
+    for t in tasks:
+        dur = t.get("dur", 0) / 1e3
+        if dur < over_ms:
+            continue
+        inside: collections.Counter[str] = collections.Counter()
+        for e in ev:
+            if e["name"] in TIMELINE and t["ts"] <= e["ts"] < t["ts"] + t["dur"]:
+                inside[e["name"]] += e.get("dur", 0) / 1e3
+        out.append(
+            [
+                round((t["ts"] - zero) / 1e3, 1),
+                round(dur, 1),
+                {k: round(v, 1) for k, v in inside.most_common(4)},
+            ]
+        )
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--case", choices=CASES, default="lambda")
@@ -194,8 +250,12 @@ def main() -> None:
     ap.add_argument("--backend", choices=("canvas", "webgl", "svg"))
     ap.add_argument("--quiet", type=float, default=1000.0)
     ap.add_argument("--top", type=int, default=25)
+    ap.add_argument("--raw", help="also write the CDP profile itself to this path")
+    ap.add_argument("--unminified", action="store_true", help="BokehJS unminified (function names)")
     args = ap.parse_args()
     bench.BACKEND = args.backend
+    if args.unminified:
+        bench.EXTRA_ENV["BOKEH_MINIFIED"] = "false"
     target = bench.Target.parse(args.target)
     try:
         result = asyncio.run(profile_case(target, args))
@@ -209,6 +269,14 @@ def main() -> None:
     print(_common.table(["where", "self ms"], list(prof["by_origin_ms"].items())))
     print(_common.table(["function", "self ms"], prof["top_functions_ms"]))
     print(_common.table(["main thread (trace)", "ms"], list(result["main_thread"].items())))
+    if "latency_ms" in result:
+        print(
+            f"event delay {bench._ms(result['event_delay_ms'])}, "
+            f"first bytes {bench._ms(result['first_bytes_ms'])}, "
+            f"last message {bench._ms(result['last_message_ms'])}, paints {result['paints']}"
+        )
+    for start, dur, inside in result["long_tasks"]:
+        print(f"  task at {start:8.1f} ms: {dur:6.1f} ms  {inside}")
     for name, callers in prof["native_callers_ms"].items():
         print(f"{name} called from: " + "; ".join(f"{c} ({ms:.0f} ms)" for c, ms in callers))
     name = f"browser_profile_{target.name}_{args.case}_{args.backend or 'default'}"
