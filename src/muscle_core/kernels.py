@@ -448,11 +448,10 @@ def _jit(numba: Any, **options: bool) -> _Kernels:
     _active = numba.njit(inline="always", **options)(_active_py)
     _segment = numba.njit(inline="always", **options)(_segment_py)
     _slopes_at = numba.njit(inline="always", **options)(_slopes_at_py)
-    kernels = [numba.njit(**options)(f) for f in _PY]
-    _rhs, _slopes = kernels[0], kernels[1]
+    _rhs, _slopes, static_slope = (numba.njit(**options)(f) for f in _PY)
     _band_factor = numba.njit(**options)(rosenbrock.band_factor)
     _band_solve = numba.njit(**options)(rosenbrock.band_solve)
-    return _Kernels(*kernels, numba.njit(**options)(_rodas3_py))
+    return _Kernels(_rhs, _slopes, static_slope, numba.njit(**options)(_rodas3_py))
 
 
 def _first_call(kernel: _Kernels) -> None:
