@@ -410,6 +410,12 @@ class ModelControls:
             if isinstance(control, SliderControl):
                 control.flush()
 
+    def moving(self) -> bool:
+        """Whether a slider's newer position waits for the answer being shown (a drag)."""
+        return any(
+            isinstance(c, SliderControl) and c.pending is not None for c in self.widgets.values()
+        )
+
     def refresh_stale(self) -> None:
         """Show the controls the model's newest values they have not shown yet (``later``:
         an answer is being shown, and the echo goes in the same message)."""

@@ -561,7 +561,10 @@ class Dashboard:
             t0 = self._t_request.get(out.id)
             self.last_update_ms = None if t0 is None else 1e3 * (time.perf_counter() - t0)
             self.status.show(status_html(out, server_ms=self.last_update_ms))
-            if self._location is not None:
+            if self._location is not None and not self.controls.moving():
+                # not an answer to a drag's earlier position: each new address is a
+                # pushState in the browser (a history entry, and 3.6 ms of the page's main
+                # thread in a traced update), and the drag's last answer writes it anyway
                 urlstate.write(self._location, self.muscle, self.chain)
             if out.stopped:
                 self.show_messages([STOPPED], heading="Run stopped:")

@@ -74,3 +74,31 @@ def test_the_echo_of_the_hands_own_value_is_not_sent_back_to_the_handle(document
     lam.box.value = 1.075  # typed back to the hand's old value: the handle follows too
     pool.finish(2)
     assert lam.slider.value == 1.075
+
+
+def test_the_address_is_written_for_a_drags_last_answer_only(document):
+    """An answer to an earlier position of a drag, with a newer one waiting, does not
+    change the address: each change is a history entry in the browser (and a pushState
+    on the page's busiest moments). The last answer does, and a typed value at once."""
+    from panel.io.location import Location
+
+    pool = ManualExecutor()
+    dash = _served_like(document, pool)
+    loc = Location(pathname="/app", search="")
+    dash._link_url(loc)
+    searches = [loc.search]
+    loc.param.watch(lambda e: searches.append(e.new), "search")
+    lam = dash.controls.lambda_m
+    lam.slider.value = 1.45
+    lam.slider.value = 1.40  # waits
+    pool.finish(0)  # 1.45 shown while 1.40 waits: no new address
+    assert dash.current.snapshot.lambda_m == 1.45 and len(searches) == 1
+    lam.slider.value = 1.35  # the drag goes on while 1.40 is in work
+    pool.finish(1)
+    assert len(searches) == 1
+    pool.finish(2)  # the drag's last position: its address
+    assert dash.current.snapshot.lambda_m == 1.35
+    assert len(searches) == 2 and "lambda_m=1.35" in searches[-1]
+    lam.box.value = 1.2  # typed: its answer writes the address
+    pool.finish(3)
+    assert len(searches) == 3 and "lambda_m=1.2" in searches[-1]
