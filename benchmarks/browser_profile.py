@@ -173,9 +173,8 @@ TIMELINE = {
 }
 
 
-def main_thread(path: Path) -> dict[str, float]:
-    """ms of the renderer's main thread by kind (style, layout, paint, script, GC)."""
-
+def _trace(path: Path) -> tuple[list[dict[str, Any]], set[tuple[int, int]]]:
+    """A Chromium trace's events, and the (pid, tid) of its renderers' main threads."""
     events = json.loads(path.read_text())
     events = events.get("traceEvents", events) if isinstance(events, dict) else events
     main = {
@@ -183,6 +182,12 @@ def main_thread(path: Path) -> dict[str, float]:
         for e in events
         if e.get("name") == "thread_name" and e.get("args", {}).get("name") == "CrRendererMain"
     }
+    return events, main
+
+
+def main_thread(path: Path) -> dict[str, float]:
+    """ms of the renderer's main thread by kind (style, layout, paint, script, GC)."""
+    events, main = _trace(path)
     spans: dict[tuple[int, int], list[tuple[float, float, str]]] = collections.defaultdict(list)
     for e in events:
         if (e.get("pid"), e.get("tid")) in main and e.get("ph") == "X" and e["name"] in TIMELINE:
@@ -202,14 +207,7 @@ def long_tasks(path: Path, t_user: float | None, over_ms: float = 3.0) -> list[l
     """The renderer main thread's tasks longer than ``over_ms``: [start ms from the first
     task, ms, the kinds inside (ms each)]; with ``t_user`` (page clock) the start counts
     from the user's input instead (navigationStart is the page clock's zero)."""
-
-    events = json.loads(path.read_text())
-    events = events.get("traceEvents", events) if isinstance(events, dict) else events
-    main = {
-        (e["pid"], e["tid"])
-        for e in events
-        if e.get("name") == "thread_name" and e.get("args", {}).get("name") == "CrRendererMain"
-    }
+    events, main = _trace(path)
     nav = [
         e["ts"]
         for e in events

@@ -22,6 +22,17 @@ _MODELS = """
   };
 """
 
+# Every view of every root, walked (all); the snippets below that need views start with it.
+_VIEWS = """
+  const all = [], seen = new Set();
+  const walk = (v) => {
+    if (!v || seen.has(v)) return;
+    seen.add(v); all.push(v);
+    for (const c of (v.child_views ?? [])) walk(c);
+  };
+  for (const r of Object.values(Bokeh.index)) walk(r);
+"""
+
 # Largest real part of each data source that has a 're' column (the spectrum's points).
 MAX_RE = (
     "() => {"
@@ -50,14 +61,10 @@ TITLES = (
 
 
 # Page coordinates of the data point (x, y) in the plot that has a tap tool (the map).
-PLOT_POINT = """([x, y]) => {
-  const all = [], seen = new Set();
-  const walk = (v) => {
-    if (!v || seen.has(v)) return;
-    seen.add(v); all.push(v);
-    for (const c of (v.child_views ?? [])) walk(c);
-  };
-  for (const r of Object.values(Bokeh.index)) walk(r);
+PLOT_POINT = (
+    "([x, y]) => {"
+    + _VIEWS
+    + """
   const kind = (t) => t.type || t.constructor.name;
   const taps = (m) => (m.toolbar?.tools ?? []).some((t) => kind(t) === 'TapTool');
   const v = all.find((v) => v.model && v.frame && taps(v.model));
@@ -65,6 +72,7 @@ PLOT_POINT = """([x, y]) => {
   const box = (v.canvas_view ? v.canvas_view.el : v.el).getBoundingClientRect();
   return {x: box.left + v.frame.x_scale.compute(x), y: box.top + v.frame.y_scale.compute(y)};
 }"""
+)
 
 # The (lambda_m, chi_bm) columns of every one-row data source (the map's current marker).
 MARKERS = (
@@ -315,14 +323,10 @@ def test_an_answer_is_not_echoed_back_and_the_address_follows(page, server):
 
 # For each plot on the page: how many times a repaint rewrote its renderers' position
 # stylesheets (BokehJS's update_position), observed on the <style> elements themselves.
-POSITION_WRITES = """async () => {
-  const all = [], seen = new Set();
-  const walk = (v) => {
-    if (!v || seen.has(v)) return;
-    seen.add(v); all.push(v);
-    for (const c of (v.child_views ?? [])) walk(c);
-  };
-  for (const r of Object.values(Bokeh.index)) walk(r);
+POSITION_WRITES = (
+    "async () => {"
+    + _VIEWS
+    + """
   const plots = all.filter((v) => v.model && v.frame && v.canvas_view && v.is_displayed);
   const out = [];
   for (const plot of plots) {
@@ -339,6 +343,7 @@ POSITION_WRITES = """async () => {
   }
   return out;
 }"""
+)
 
 
 def test_a_repaint_does_not_rewrite_the_renderers_position_stylesheets(page, server):
@@ -380,15 +385,12 @@ def test_a_changed_position_stylesheet_is_still_written(page, server):
 
 # For each plot, the width of its x axis's element as laid out (its position sheet gives
 # it its size).
-AXIS_WIDTHS = """() => {
-  const all = [], seen = new Set();
-  const walk = (v) => {
-    if (!v || seen.has(v)) return;
-    seen.add(v); all.push(v);
-    for (const c of (v.child_views ?? [])) walk(c);
-  };
-  for (const r of Object.values(Bokeh.index)) walk(r);
+AXIS_WIDTHS = (
+    "() => {"
+    + _VIEWS
+    + """
   return all.filter((v) => v.model && v.frame && v.canvas_view && v.is_displayed)
             .map((v) => v.computed_renderer_views.find((r) => r.model.type === "LinearAxis"))
             .map((axis) => Math.round(axis.el.getBoundingClientRect().width));
 }"""
+)
