@@ -106,6 +106,26 @@ document.addEventListener("keydown", (e) => {
 });
 """
 
+# The spectrum's legend covers its points in a short window (at 1366 x 768 the frame is
+# some 115 px tall and the legend 50): it is shown only in a window at least
+# LEGEND_MIN_HEIGHT px tall; the explanation under the stage names the colours too. The
+# figures can reach the page after it is ready, so the legend is looked up by name
+# whenever the document changes, and again when the window is resized.
+_FIT_LEGEND = """
+const doc = button.document;
+const fit = () => {
+  const legend = doc.get_model_by_name(legend_name);
+  const show = window.innerHeight >= min_height;
+  if (legend != null && legend.visible !== show) legend.visible = show;
+};
+fit();
+window.addEventListener("resize", fit);
+doc.on_change(fit);
+"""
+#: the window height (px) from which the spectrum shows its legend (_FIT_LEGEND)
+LEGEND_MIN_HEIGHT = 900
+SPECTRUM_LEGEND = "spectrum-legend"
+
 #: each view's heading; the letters follow the reading order (left to right, then down;
 #: the Live tab, then the next)
 HEADERS = {
@@ -204,6 +224,8 @@ def live(dash: Dashboard, *, figures: bool = True) -> tuple[Column, Column, Any]
 
 
 def _stage_rows(dash: Dashboard, status: Any) -> list[Row]:
+    for legend in dash.spectrum.figure.figure.legend:
+        legend.name = SPECTRUM_LEGEND  # shown in a tall enough window only (_FIT_LEGEND)
     spectrum = _view(
         "spectrum", dash.spectrum, width=SIDE_WIDTH, sizing_mode="stretch_height",
         styles=SIDE_STYLE,
@@ -255,8 +277,14 @@ def _live_parts(dash: Dashboard) -> tuple[Any, Row, Button]:
     dash.present = present  # type: ignore[attr-defined]
     # for the page's document_ready (app/main.py)
     dash.presentation = CustomJS(  # type: ignore[attr-defined]
-        args={"button": present, "hide": [status, explanations], "label": PRESENT_LABEL},
-        code=_PRESENT,
+        args={
+            "button": present,
+            "hide": [status, explanations],
+            "label": PRESENT_LABEL,
+            "legend_name": SPECTRUM_LEGEND,
+            "min_height": LEGEND_MIN_HEIGHT,
+        },
+        code=_PRESENT + _FIT_LEGEND,
     )
     return status, explanations, present
 

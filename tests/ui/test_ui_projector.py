@@ -180,6 +180,32 @@ def test_the_named_views_are_all_inside_the_viewport(browser, server, viewport):
         context.close()
 
 
+LEGEND_SHOWN = """() => {
+  const legend = Bokeh.documents[0].get_model_by_name("spectrum-legend");
+  return legend == null ? null : legend.visible;
+}"""
+
+
+def test_the_spectrums_legend_is_shown_only_where_it_leaves_the_points_visible(browser, server):
+    # at 1366 x 768 the spectrum's frame is some 115 px tall and its legend covered the
+    # eigenvalues on the real axis; the explanation under the stage names the colours
+    context, page = open_at(browser, server, PROJECTOR)
+    try:
+        assert page.evaluate(LEGEND_SHOWN) is True
+        page.set_viewport_size(LAPTOP)
+        page.wait_for_function(f"() => ({LEGEND_SHOWN})() === false")
+        page.set_viewport_size(PROJECTOR)
+        page.wait_for_function(f"() => ({LEGEND_SHOWN})() === true")
+    finally:
+        context.close()
+    context, page = open_at(browser, server, LAPTOP)  # a page opened in a short window
+    try:
+        assert page.evaluate(LEGEND_SHOWN) is False
+        assert page.console_errors == []
+    finally:
+        context.close()
+
+
 @pytest.mark.parametrize("viewport", [PROJECTOR, LAPTOP], ids=["1920x1080", "1366x768"])
 def test_presentation_mode_hides_the_sidebar_and_enlarges_the_views(browser, server, viewport):
     context, page = open_at(browser, server, viewport)

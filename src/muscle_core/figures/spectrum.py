@@ -94,8 +94,9 @@ _HOVER = (
     ("Im ω (1/s)", "im", "{0.000e}"),
     ("mode k", "mode", ""),
 )
-_X = Axis(f"Re ω (1/s), axis asinh(Re ω / {2 * SPECTRUM_SCALE:g})/ln 10", rotation=40)
-_Y = Axis(f"Im ω (1/s), axis asinh(Im ω / {2 * SPECTRUM_SCALE:g})/ln 10")
+# signed-log axes (asinh_scale); the labels short enough for a laptop's narrow column
+_X = Axis("Re ω (1/s), signed-log axis", rotation=40)
+_Y = Axis("Im ω (1/s), signed-log axis")
 
 SPECTRUM = register(
     "spectrum",
