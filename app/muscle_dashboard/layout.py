@@ -109,18 +109,27 @@ document.addEventListener("keydown", (e) => {
 # The spectrum's legend covers its points in a short window (at 1366 x 768 the frame is
 # some 115 px tall and the legend 50): it is shown only in a window at least
 # LEGEND_MIN_HEIGHT px tall; the explanation under the stage names the colours too. The
-# figures can reach the page after it is ready, so the legend is looked up by name
-# whenever the document changes, and again when the window is resized.
+# figures can reach the page after it is ready: the legend is looked up by name (then by
+# id) after a change of the document, once that change has been applied (a lookup by
+# name in the middle of a patch reads models not yet filled in, and throws), and when
+# the window is resized.
 _FIT_LEGEND = """
 const doc = button.document;
+let id = null, due = false;
 const fit = () => {
-  const legend = doc.get_model_by_name(legend_name);
+  due = false;
+  let legend = id == null ? null : doc.get_model_by_id(id);
+  if (id == null) {
+    try { legend = doc.get_model_by_name(legend_name); } catch (e) { legend = null; }
+    if (legend != null) id = legend.id;
+  }
   const show = window.innerHeight >= min_height;
   if (legend != null && legend.visible !== show) legend.visible = show;
 };
+const later = () => { if (!due) { due = true; setTimeout(fit, 0); } };
 fit();
-window.addEventListener("resize", fit);
-doc.on_change(fit);
+window.addEventListener("resize", later);
+doc.on_change(later);
 """
 #: the window height (px) from which the spectrum shows its legend (_FIT_LEGEND)
 LEGEND_MIN_HEIGHT = 900
