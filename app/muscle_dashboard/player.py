@@ -18,7 +18,17 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
-from bokeh.models import Button, Column, CustomJS, Div, RadioButtonGroup, Row, Select, Slider
+from bokeh.models import (
+    Button,
+    Column,
+    CustomJS,
+    Div,
+    InlineStyleSheet,
+    RadioButtonGroup,
+    Row,
+    Select,
+    Slider,
+)
 from panel.io import hold
 
 __all__ = ["LOOP_POLICIES", "SLOW_MOTION", "SPEEDS", "FramePlayer", "frame_ms"]
@@ -116,9 +126,11 @@ if (p.timer !== null) p.stop();
 else p.start(slider.value >= slider.end && loop.active === 0 ? slider.start : slider.value);
 """
 )
-# The slow-motion split: from a little before the split, at the slowest speed, once.
+# The slow-motion split: from a little before the split, at the slowest speed, once (not
+# for a run that does not split: its first tag is then -1).
 _SLOW = (
-    _PLAYER
+    "if (slow.tags[0] < 0) return;\n"
+    + _PLAYER
     + """
 const [from, frame_ms] = slow.tags;
 speed.value = slow_label;
@@ -128,6 +140,10 @@ slider.value = from;
 p.start(from);
 """
 )
+
+
+#: the slow-motion button greyed out, as Bokeh shows a disabled button
+GREYED = ".bk-btn { opacity: 0.55; cursor: not-allowed; }"
 
 
 class FramePlayer:
@@ -159,15 +175,19 @@ class FramePlayer:
             width=140,
             css_classes=["speed"],
         )
-        # always on the page, disabled for a run that does not split: a button that
+        # always on the page, greyed out for a run that does not split: a button that
         # appears or goes makes BokehJS lay out the whole page again and paint every plot
-        # a second time (chi_BM typed, splits <-> stable)
+        # a second time (chi_BM typed, splits <-> stable). Greyed out by its own
+        # stylesheet's text, not by Bokeh's ``disabled`` or a CSS class: a change of
+        # either makes BokehJS lay out the whole page (17 and 70 ms of the page's script
+        # per chi_BM answer that crossed the split, in Chromium).
+        self.greyed = InlineStyleSheet(css=GREYED)
         self.slow = Button(
             label="Slow-motion split",
             width=170,
-            tags=[0, 100.0],
-            disabled=True,
+            tags=[-1, 100.0],
             css_classes=["player-slow"],
+            stylesheets=[self.greyed],
         )
         self.readout = readout
         common = {
@@ -222,12 +242,17 @@ class FramePlayer:
         muscle time the run splits, s), the slow-motion button starts a little before it."""
         self.slider.tags = [frame_ms(times, self.speed_factor)]
         if split_at is None:
-            self.slow.disabled = True
+            self.slow.tags = [-1, self.slow.tags[1]]
+            self.greyed.css = GREYED
             return
         start = int(np.searchsorted(times, split_at - SLOW_LEAD_S))
-        self.slow.update(
-            tags=[min(start, len(times) - 1), frame_ms(times, SPEEDS[SLOW_MOTION])], disabled=False
-        )
+        self.slow.tags = [min(start, len(times) - 1), frame_ms(times, SPEEDS[SLOW_MOTION])]
+        self.greyed.css = ""
+
+    @property
+    def slow_motion_on(self) -> bool:
+        """Whether the slow-motion button plays (the run splits) or is greyed out."""
+        return self.slow.tags[0] >= 0
 
     @property
     def frame_ms(self) -> float:

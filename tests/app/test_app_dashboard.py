@@ -273,3 +273,16 @@ def test_a_run_that_could_not_be_computed_is_not_called_a_refusal(dashboard):
     shown = dashboard.messages.object
     assert shown.startswith("<b>Could not compute:</b>") and "worker process stopped" in shown
     assert "Not applied" not in shown
+
+
+def test_the_slow_motion_button_follows_the_split_without_bokehs_disabled(dashboard):
+    """Greyed out by a class for a run that does not split: a change of Bokeh's
+    ``disabled`` re-renders the button and lays out the whole page in the browser."""
+    player = dashboard.chain_view.player
+    dashboard.chain.lambda_m = 1.15  # on the dip: splits
+    assert dashboard.verdict == "splits" and player.slow_motion_on
+    dashboard.chain.lambda_m = 0.85
+    assert dashboard.verdict == "stable" and not player.slow_motion_on
+    assert player.greyed.css and not player.slow.disabled
+    dashboard.chain.lambda_m = 1.15
+    assert player.slow_motion_on and not player.greyed.css and not player.slow.disabled

@@ -274,3 +274,29 @@ def test_the_split_in_slow_motion(browser, server):
         assert page.console_errors == []
     finally:
         context.close()
+
+
+def test_the_slow_motion_button_is_greyed_out_and_inert_for_a_run_that_does_not_split(
+    browser, server
+):
+    context = browser.new_context(viewport=PROJECTOR)
+    page = context.new_page()
+    page.set_default_timeout(120_000)
+    try:
+        page.goto(server + "?lambda_m=0.85")  # off the dip: the run does not split
+        page.wait_for_selector('.status[data-verdict="stable"]')
+        button = page.locator(".player-slow .bk-btn").first
+        opacity = "(el) => Number(getComputedStyle(el).opacity)"
+        assert button.evaluate(opacity) < 0.7
+        button.click(force=True)
+        page.wait_for_timeout(1000)
+        speed = page.locator(".speed select").first
+        assert "real time" in speed.evaluate("(el) => el.selectedOptions[0].text")
+        assert _readout(page)[0] == 0  # nothing plays
+        box = page.locator(".ctl-lambda_m input.bk-input").first
+        box.fill("1.15")
+        box.press("Enter")
+        page.wait_for_selector('.status[data-verdict="splits"]')
+        page.wait_for_function(f"(el) => ({opacity})(el) === 1", arg=button.element_handle())
+    finally:
+        context.close()
