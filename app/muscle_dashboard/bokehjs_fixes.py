@@ -8,8 +8,8 @@ marks its element's style dirty, and the renderer's visuals then read their CSS
 properties (``VisualProperties._get_css_value``: ``getComputedStyle``), which restyles
 the element at once. In Debian's Chromium, traced during a lambda_M drag at N = 17
 (benchmarks/browser_profile.py --case drag), that was 85 style recalculations of one
-element each, 0.5-1.5 ms apiece, some 15-23 ms of every ~60-ms paint of the three
-plots; with same-text writes skipped, none of them (each frame's style time 6-8 ms).
+element each, 0.5-1.5 ms apiece, some 15-23 ms of every frame of the three plots (frames
+of 63-91 ms); with same-text writes skipped, none of them (each frame's style time 6-8 ms).
 
 The fix skips a write whose text is the sheet's text already; a new text is written as
 before. It is installed in the page when its document is ready (:func:`install`), only
