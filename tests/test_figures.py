@@ -566,3 +566,13 @@ def test_figures_package_imports_no_plotting_library():
         [sys.executable, "-c", code], capture_output=True, text=True, timeout=300, check=True
     )
     assert out.stdout.split("\n")[:2] == ["[]", "False"]
+
+
+def test_the_lambda_m_note_stands_on_the_side_with_room():
+    # at lambda_M = 1.75 (the sfu domain's end) a note to the right of the marker was
+    # drawn wholly outside the frame; near the end it stands on the marker's left
+    lo, hi = Muscle().family.domain
+    for lam, side in ((lo, "left"), (1.15, "left"), (hi - 0.2, "right"), (hi, "right")):
+        notes = fig.force_length_data(Muscle(), lambda_m=lam).layers["notes"]
+        (k,) = [i for i, t in enumerate(notes["text"]) if "λ_M" in t]
+        assert notes["align"][k] == side and notes["x"][k] == lam

@@ -56,6 +56,8 @@ Refuse = Callable[[list[str]], None]
 
 #: a typed box's text at the page's size (Bokeh leaves an <input> at the browser's 13.3 px)
 INPUT_CSS = ".bk-input { font-size: inherit; }"
+#: a button's label wraps (Bokeh's .bk-btn does not) rather than overflow its column
+WRAP_LABEL = ".bk-btn { white-space: normal; }"
 
 
 def _bounds(p: param.Parameter) -> tuple[float, float]:
@@ -495,7 +497,13 @@ class Presets:
         """One Bokeh button per case, in order."""
         buttons = []
         for label in self.cases:
-            b = Button(label=label, sizing_mode="stretch_width", css_classes=["preset"])
+            b = Button(
+                label=label,
+                sizing_mode="stretch_width",
+                css_classes=["preset"],
+                # a long label wraps in a narrow sidebar (1366 px) instead of overflowing it
+                stylesheets=[WRAP_LABEL],
+            )
             b.on_event("button_click", lambda _e, label=label: self.click(label))
             buttons.append(b)
         return buttons

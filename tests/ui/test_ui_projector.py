@@ -78,6 +78,59 @@ STATUS_RIGHT = """() => {
   const t = find(document);
   return t ? t.getBoundingClientRect().right : null;
 }"""
+#: every text note of the plots on screen: its text and how far (px) its drawn extent
+#: stays inside the plot's frame on the left and on the right (negative: cut off). The
+#: extent is measured with the note's own font (canvas measureText) from its anchor,
+#: mapped to the screen by the renderer's own x scale.
+NOTE_MARGINS = """() => {
+  const ctx = document.createElement('canvas').getContext('2d');
+  const out = [];
+  const walk = (v) => {
+    const m = v.model;
+    if (m && m.type === 'Plot' && v.el.getBoundingClientRect().width > 0) {
+      const frame = v.frame.bbox;
+      for (const [r, rv] of v.renderer_views) {
+        const g = r.glyph;
+        if (!g || g.type !== 'Text') continue;
+        const d = r.data_source.data;
+        const spec = (p, i) => {
+          const s = g[p];
+          if (s != null && typeof s === 'object' && 'field' in s) return d[s.field][i];
+          return s != null && typeof s === 'object' && 'value' in s ? s.value : s;
+        };
+        for (let i = 0; i < d.x.length; i++) {
+          const text = String(d.text[i] ?? '');
+          if (!text.trim() || !isFinite(d.x[i]) || !isFinite(d.y[i])) continue;
+          const font = ['text_font_style', 'text_font_size', 'text_font'];
+          ctx.font = font.map((p) => spec(p, i)).join(' ');
+          const w = Math.max(...text.split('\\n').map((l) => ctx.measureText(l).width));
+          const sx = rv.coordinates.x_scale.compute(d.x[i]);
+          const align = spec('text_align', i);
+          const left = align === 'right' ? sx - w : align === 'center' ? sx - w / 2 : sx;
+          out.push([text, left - frame.left, frame.right - (left + w)]);
+        }
+      }
+    }
+    for (const c of (v.child_views ?? [])) walk(c);
+  };
+  for (const r of Object.values(Bokeh.index)) walk(r);
+  return out;
+}"""
+#: the sidebar's buttons that reach past its right edge (px), through the shadow roots
+SIDEBAR_OVERFLOW = """() => {
+  const side = document.querySelector('#sidebar').getBoundingClientRect();
+  const out = [];
+  const dig = (root) => {
+    for (const el of root.querySelectorAll('*')) {
+      if (el.shadowRoot) dig(el.shadowRoot);
+      const r = el.tagName === 'BUTTON' ? el.getBoundingClientRect() : null;
+      if (r && r.width > 0 && r.left >= side.left && r.left < side.right && r.right > side.right)
+        out.push([el.textContent.trim(), r.right - side.right]);
+    }
+  };
+  dig(document);
+  return out;
+}"""
 HEADINGS = """() => {
   const out = [];
   const walk = (v) => {
@@ -298,5 +351,31 @@ def test_the_slow_motion_button_is_greyed_out_and_inert_for_a_run_that_does_not_
         box.press("Enter")
         page.wait_for_selector('.status[data-verdict="splits"]')
         page.wait_for_function(f"(el) => ({opacity})(el) === 1", arg=button.element_handle())
+    finally:
+        context.close()
+
+
+@pytest.mark.parametrize("viewport", [PROJECTOR, LAPTOP], ids=["1920x1080", "1366x768"])
+def test_the_plots_notes_and_the_sidebars_buttons_are_not_cut_off(browser, server, viewport):
+    # at 1366 x 768 the force-length's "unremovable dip" note began 7 px left of its
+    # frame, the spectrum's "unstable" note ended 1.5 px past it, the lambda_M note of
+    # lambda_M = 1.75 was wholly outside the frame (at either size), and two of the
+    # paper's cases' buttons reached 1.7 px past the sidebar
+    context, page = open_at(browser, server, viewport)
+    try:
+        for lam in ("1.15", "1.75", "1.31"):
+            if lam != "1.15":
+                box = page.locator(".ctl-lambda_m input.bk-input").first
+                box.fill(lam)
+                box.press("Enter")
+                page.wait_for_function(
+                    f"() => ({NOTE_MARGINS})().some((n) => n[0].includes('{lam}'))"
+                )
+            found = page.evaluate(NOTE_MARGINS)
+            texts = " | ".join(t for t, _, _ in found)
+            assert "unremovable" in texts and "unstable" in texts and lam in texts, texts
+            assert [n for n in found if min(n[1], n[2]) < 0] == [], (lam, found)
+        assert page.evaluate(SIDEBAR_OVERFLOW) == []
+        assert page.console_errors == []
     finally:
         context.close()

@@ -53,6 +53,10 @@ CURVE_POINTS = 701
 NOTE_GAP = 0.008
 #: dips narrower than this (stretch units) below l = 1 get no note of their own
 NOTE_MIN_WIDTH = 5e-3
+#: the lambda_M note's width as a fraction of the x axis in the narrowest frame drawn
+#: (the dashboard at 1366 px: 84 of 264 px, measured); wider than what is left right of
+#: lambda_M, the note stands on the marker's left instead of being cut off
+LAMBDA_NOTE_SPAN = 0.33
 
 #: the data layers of :func:`force_length_data`, bottom to top
 FORCE_LENGTH_LAYERS = ("unremovable", "dip", "curves", "critical", "lambda_m", "notes")
@@ -159,7 +163,8 @@ def force_length_data(
             notes(
                 [lo - NOTE_GAP for lo, _hi in wide_below],
                 [top * NOTE_Y2] * len(wide_below),
-                [f"unremovable dip\n{lo:.3f}\u2013{hi:.3g} (λ < 1)" for lo, hi in wide_below],
+                # two short lines: it must fit left of the band in a 264-px frame
+                [f"unremovable\ndip {lo:.3f}\u2013{hi:.3g}" for lo, hi in wide_below],
             ),
             COLORS["unremovable"],
             "right",
@@ -208,10 +213,15 @@ def with_lambda_m(data: PlotData, lambda_m: float | None) -> PlotData:
     if lambda_m is None:
         return data.with_layers(lambda_m=empty("stretch", "force"), notes=static)
     lam = float(lambda_m)
-    note = notes([lam], [top * LAMBDA_TOP], [f" λ_M = {lam:.3g}"])
+    lo, hi = data.xlim
+    if lam + LAMBDA_NOTE_SPAN * (hi - lo) <= hi:
+        note, align = notes([lam], [top * LAMBDA_TOP], [f" λ_M = {lam:.3g}"]), "left"
+    else:
+        # two short lines: one would reach the unremovable dip's note in a narrow frame
+        note, align = notes([lam], [top * LAMBDA_TOP], [f"λ_M = \n{lam:.3g} "]), "right"
     return data.with_layers(
         lambda_m=vertical(lam, 0.0, top * LAMBDA_TOP, "stretch", "force"),
-        notes=_join(static, _styled(note, COLORS["lambda_m"], "left")),
+        notes=_join(static, _styled(note, COLORS["lambda_m"], align)),
     )
 
 

@@ -192,7 +192,7 @@ def spectrum_data(
     layers = {
         "undamped": points(und),
         "damped": points(dam),
-        "unstable_note": notes([edge * 0.5], [edge * 0.97], ["unstable: Re ω > 0"]),
+        "unstable_note": notes([edge * 0.5], [edge * 0.97], ["unstable\nRe ω > 0"]),
     }
     title = (
         f"λ_M = {chain.lambda_m:.3g}, N = {chain.segments}, "
