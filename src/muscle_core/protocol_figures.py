@@ -92,7 +92,7 @@ def force_trace_data(runs: Mapping[str, ExperimentResult]) -> PlotData:
 
 def cov_trace_data(runs: Mapping[str, ExperimentResult]) -> PlotData:
     """CoV of segment lengths (std / mean x 100 %) against time, one layer per run."""
-    return _runs_data("cov_trace", runs, "cov", "Coefficient of variation of segment lengths")
+    return _runs_data("cov_trace", runs, "cov", "CoV of the segment lengths")
 
 
 def protocol_trajectory_data(result: ExperimentResult, title: str | None = None) -> PlotData:
@@ -113,7 +113,7 @@ def protocol_trajectory_data(result: ExperimentResult, title: str | None = None)
     pad = max(0.05 * (hi - lo), 1e-3)
     exp = result.experiment
     default = (
-        f"{exp.protocol.name}: N = {exp.segments}, k_T = {exp.titin_stiffness:g} (dashed: λ_M)"
+        f"{exp.protocol.name}: N = {exp.segments}, k_T = {exp.titin_stiffness:g}\n(dashed: λ_M)"
     )
     return PlotData(
         "protocol_trajectories",
@@ -158,10 +158,12 @@ def titin_map_data(
         "critical": {"lambda_m": lam, "kt": np.where(crit > 0, crit, np.nan)},
         "marked": {"lambda_m": np.array([marked]), "kt": np.array([k_star])},
     }
+    # lines short enough for the dashboard's narrowest column (a title does not wrap)
     title = (
-        f"Titin stabiliser: growth rate over λ_M x k_T "
-        f"(χ_BM = {muscle.chi_bm:g}, N = {segments});\n"
-        f"λ_M = {marked:g} needs k_T > {k_star:.3g} F0, or χ_BM > {chi_star:.3g} without titin"
+        "Titin stabiliser: growth rate over\n"
+        f"λ_M x k_T (χ_BM = {muscle.chi_bm:g}, N = {segments});\n"
+        f"λ_M = {marked:g} needs k_T > {k_star:.3g} F0,\n"
+        f"or χ_BM > {chi_star:.3g} without titin"
     )
     return PlotData(
         "titin_map",

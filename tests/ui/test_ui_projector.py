@@ -116,6 +116,37 @@ NOTE_MARGINS = """() => {
   for (const r of Object.values(Bokeh.index)) walk(r);
   return out;
 }"""
+#: every plot title on screen whose longest line ends past its plot's right edge: the
+#: text and by how much (px); a Bokeh title does not wrap, it is cut off
+TITLE_OVERFLOW = """() => {
+  const ctx = document.createElement('canvas').getContext('2d');
+  const out = [];
+  const walk = (v) => {
+    const m = v.model;
+    if (m && m.type === 'Plot' && m.title && v.el.getBoundingClientRect().width > 0) {
+      const t = m.title;
+      ctx.font = `${t.text_font_style} ${t.text_font_size} ${t.text_font}`;
+      const w = Math.max(...String(t.text).split('\\n').map((l) => ctx.measureText(l).width));
+      const over = v.frame.bbox.left + w - v.el.getBoundingClientRect().width;
+      if (over > 0) out.push([String(t.text), over]);
+    }
+    for (const c of (v.child_views ?? [])) walk(c);
+  };
+  for (const r of Object.values(Bokeh.index)) walk(r);
+  return out;
+}"""
+#: the titles of the plots on screen
+PLOT_TITLES = """() => {
+  const out = [];
+  const walk = (v) => {
+    const m = v.model;
+    if (m && m.type === 'Plot' && m.title && v.el.getBoundingClientRect().width > 0)
+      out.push(String(m.title.text));
+    for (const c of (v.child_views ?? [])) walk(c);
+  };
+  for (const r of Object.values(Bokeh.index)) walk(r);
+  return out;
+}"""
 #: the sidebar's buttons that reach past its right edge (px), through the shadow roots
 SIDEBAR_OVERFLOW = """() => {
   const side = document.querySelector('#sidebar').getBoundingClientRect();
@@ -376,6 +407,23 @@ def test_the_plots_notes_and_the_sidebars_buttons_are_not_cut_off(browser, serve
             assert "unremovable" in texts and "unstable" in texts and lam in texts, texts
             assert [n for n in found if min(n[1], n[2]) < 0] == [], (lam, found)
         assert page.evaluate(SIDEBAR_OVERFLOW) == []
+        assert page.console_errors == []
+    finally:
+        context.close()
+
+
+def test_no_plot_title_is_cut_off_at_1366(browser, server):
+    # three of the protocol tab's titles ran past their plots at 1366 x 768 (by up to
+    # 220 px: the titin map's); a title is left-aligned on its frame and does not wrap
+    context, page = open_at(browser, server, LAPTOP)
+    try:
+        assert page.evaluate(TITLE_OVERFLOW) == []
+        page.get_by_text("Protocols").first.click()
+        page.wait_for_function(f"() => ({PLOT_TITLES})().some((t) => t.includes('Titin'))")
+        page.wait_for_timeout(1000)  # the layout settles
+        titles = page.evaluate(PLOT_TITLES)
+        assert len(titles) >= 4 and any("Titin" in t for t in titles), titles
+        assert page.evaluate(TITLE_OVERFLOW) == []
         assert page.console_errors == []
     finally:
         context.close()
