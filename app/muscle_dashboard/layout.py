@@ -39,6 +39,7 @@ from bokeh.models import Line as BkLine
 from bokeh.models import Text as BkText
 
 from . import text
+from .player import SLOW_MOTION_NAME
 from .views import explain
 
 if TYPE_CHECKING:
@@ -109,29 +110,50 @@ document.addEventListener("keydown", (e) => {
 # The spectrum's legend covers its points in a short window (at 1366 x 768 the frame is
 # some 115 px tall and the legend 50): it is shown only in a window at least
 # LEGEND_MIN_HEIGHT px tall; the explanation under the stage names the colours too. The
-# figures can reach the page after it is ready: the legend is looked up by name (then by
-# id) after a change of the document, once that change has been applied (a lookup by
-# name in the middle of a patch reads models not yet filled in, and throws), and when
-# the window is resized.
-_FIT_LEGEND = """
+# slow-motion button, greyed out for a run that does not split (player.GREYED), is
+# announced so: aria-disabled on its <button>, set here, as a Bokeh property change
+# (html_attributes, disabled) re-renders the button and lays out the whole page. The
+# figures and the player can reach the page after it is ready: both are looked up by
+# name (then by id) after a change of the document, once that change has been applied
+# (a lookup by name in the middle of a patch reads models not yet filled in, and
+# throws), and when the window is resized.
+_FIT_PAGE = """
 const doc = button.document;
-let id = null, due = false;
+const ids = {};
+const find = (name) => {
+  let m = ids[name] == null ? null : doc.get_model_by_id(ids[name]);
+  if (m == null) {
+    try { m = doc.get_model_by_name(name); } catch (e) { m = null; }
+    ids[name] = m == null ? null : m.id;
+  }
+  return m;
+};
+let slow_el = null, due = false;
 const fit = () => {
   due = false;
-  let legend = id == null ? null : doc.get_model_by_id(id);
-  if (id == null) {
-    try { legend = doc.get_model_by_name(legend_name); } catch (e) { legend = null; }
-    if (legend != null) id = legend.id;
-  }
+  const legend = find(legend_name);
   const show = window.innerHeight >= min_height;
   if (legend != null && legend.visible !== show) legend.visible = show;
+  const slow = find(slow_name);
+  if (slow == null) return;
+  if (slow_el == null || !slow_el.isConnected) {
+    slow_el = null;
+    const walk = (v) => {
+      if (v.model === slow && v.button_el != null) slow_el = v.button_el;
+      for (const c of (v.child_views ?? [])) if (slow_el == null) walk(c);
+    };
+    for (const r of Object.values(Bokeh.index)) walk(r);
+  }
+  const off = String(slow.tags[0] < 0);
+  if (slow_el != null && slow_el.getAttribute("aria-disabled") !== off)
+    slow_el.setAttribute("aria-disabled", off);
 };
 const later = () => { if (!due) { due = true; setTimeout(fit, 0); } };
 fit();
 window.addEventListener("resize", later);
 doc.on_change(later);
 """
-#: the window height (px) from which the spectrum shows its legend (_FIT_LEGEND)
+#: the window height (px) from which the spectrum shows its legend (_FIT_PAGE)
 LEGEND_MIN_HEIGHT = 900
 SPECTRUM_LEGEND = "spectrum-legend"
 
@@ -234,7 +256,7 @@ def live(dash: Dashboard, *, figures: bool = True) -> tuple[Column, Column, Any]
 
 def _stage_rows(dash: Dashboard, status: Any) -> list[Row]:
     for legend in dash.spectrum.figure.figure.legend:
-        legend.name = SPECTRUM_LEGEND  # shown in a tall enough window only (_FIT_LEGEND)
+        legend.name = SPECTRUM_LEGEND  # shown in a tall enough window only (_FIT_PAGE)
     spectrum = _view(
         "spectrum", dash.spectrum, width=SIDE_WIDTH, sizing_mode="stretch_height",
         styles=SIDE_STYLE,
@@ -292,8 +314,9 @@ def _live_parts(dash: Dashboard) -> tuple[Any, Row, Button]:
             "label": PRESENT_LABEL,
             "legend_name": SPECTRUM_LEGEND,
             "min_height": LEGEND_MIN_HEIGHT,
+            "slow_name": SLOW_MOTION_NAME,
         },
-        code=_PRESENT + _FIT_LEGEND,
+        code=_PRESENT + _FIT_PAGE,
     )
     return status, explanations, present
 

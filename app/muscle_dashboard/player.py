@@ -142,8 +142,10 @@ p.start(from);
 )
 
 
-#: the slow-motion button greyed out, as Bokeh shows a disabled button
+#: the slow-motion button greyed out, as Bokeh shows a disabled button (and announced as
+#: disabled by the page's script: layout._FIT_PAGE finds it by this name)
 GREYED = ".bk-btn { opacity: 0.55; cursor: not-allowed; }"
+SLOW_MOTION_NAME = "slow-motion"
 
 
 class FramePlayer:
@@ -184,6 +186,7 @@ class FramePlayer:
         self.greyed = InlineStyleSheet(css=GREYED)
         self.slow = Button(
             label="Slow-motion split",
+            name=SLOW_MOTION_NAME,
             width=170,
             tags=[-1, 100.0],
             css_classes=["player-slow"],

@@ -372,6 +372,9 @@ def test_the_slow_motion_button_is_greyed_out_and_inert_for_a_run_that_does_not_
         button = page.locator(".player-slow .bk-btn").first
         opacity = "(el) => Number(getComputedStyle(el).opacity)"
         assert button.evaluate(opacity) < 0.7
+        # ... and announced as disabled (it stays focusable: a click does nothing)
+        aria = "(el) => el.getAttribute('aria-disabled')"
+        page.wait_for_function(f"(el) => ({aria})(el) === 'true'", arg=button.element_handle())
         button.click(force=True)
         page.wait_for_timeout(1000)
         speed = page.locator(".speed select").first
@@ -382,6 +385,7 @@ def test_the_slow_motion_button_is_greyed_out_and_inert_for_a_run_that_does_not_
         box.press("Enter")
         page.wait_for_selector('.status[data-verdict="splits"]')
         page.wait_for_function(f"(el) => ({opacity})(el) === 1", arg=button.element_handle())
+        page.wait_for_function(f"(el) => ({aria})(el) === 'false'", arg=button.element_handle())
     finally:
         context.close()
 
