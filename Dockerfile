@@ -72,6 +72,13 @@ ENV PANEL_SESSION_TOKEN_EXPIRATION=300
 # PANEL_COOKIE_SECRET (docker run -e / --env-file); they are never baked in here.
 # Session tokens are signed with BOKEH_SECRET_KEY if given, else a random key per start.
 
+# The solver's compiled kernels, built into the image: a new container compiled them at
+# its first run (19 compilations, 10 s; deploy/warm_numba_cache.py). The directory stays
+# the server's to write: numba compiles again on a CPU unlike the build machine's.
+ENV NUMBA_CACHE_DIR=/var/cache/muscle-core/numba
+RUN python /srv/muscle-core/deploy/warm_numba_cache.py \
+ && chown -R 10001:10001 /var/cache/muscle-core
+
 USER 10001:10001
 EXPOSE 5006
 HEALTHCHECK --interval=30s --timeout=5s --start-period=60s --retries=3 \

@@ -187,6 +187,8 @@ def image_environment(df: Dockerfile, overrides: Mapping[str, str] | None = None
     for name, value in df.env.items():
         if name == "PATH":
             continue  # the image's /opt/venv/bin is this checkout's interpreter here
+        if name == "NUMBA_CACHE_DIR":
+            continue  # the image's directory; here numba's own (this checkout's)
         env[name] = value
     env.setdefault("MPLCONFIGDIR", tempfile.gettempdir())
     env.update(overrides or {})
