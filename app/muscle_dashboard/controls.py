@@ -498,7 +498,8 @@ class Presets:
         buttons = []
         for label in self.cases:
             b = Button(
-                label=label,
+                # "λ_M = 1.15" stays on one line when a narrow sidebar wraps the label
+                label=label.replace(" = ", "\u00a0=\u00a0"),
                 sizing_mode="stretch_width",
                 css_classes=["preset"],
                 # a long label wraps in a narrow sidebar (1366 px) instead of overflowing it
