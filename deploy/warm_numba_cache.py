@@ -1,8 +1,9 @@
 """Compile the solver's numba kernels into ``NUMBA_CACHE_DIR``, for the image.
 
 Run when the image is built (Dockerfile). Without it each new container compiled the
-kernels and the compiled Rodas3 at its first run: 19 compilations and 10.2 s, against
-1.2 s for the same runs from a cache (one process each, measured outside Docker). The
+kernels and the compiled Rodas3 at its first run: 19 compilations; this script's whole
+process took 11.3-11.8 s, against 1.5-1.6 s from the cache (three processes each,
+outside Docker). The
 runs are the dashboard's (``method="auto"``: the compiled Rodas3 at N = 17, CVODE with
 the compiled right-hand side at N = 200), with and without base material.
 
