@@ -12,7 +12,9 @@ synchronous script time only, not the browser's own style, layout and raster wor
 * ``RendererView.paint``: each renderer's share of it.
 
 The input is typed into a control (``--control``: lambda_m or chi_bm at N = 17, 12
-values that cross the dip's edge) and waited for as browser.py waits. Prints the
+values that cross the dip's edge), or with ``--drag`` its slider is dragged there in
+0.3 s (each item then counts every answer of the drags), and waited for as browser.py
+waits. Prints the
 medians per item, costliest first; writes benchmarks/results/<out>.json. These wrap
 BokehJS 3.9's internals (through ``Bokeh.require``): a measuring tool, not app code.
 
@@ -39,7 +41,12 @@ HOOK = r"""() => {
     proto[name] = function (...args) {
       const t0 = performance.now();
       try { return orig.apply(this, args); }
-      finally { log.push([label(this, args), performance.now() - t0]); }
+      finally {
+        const ms = performance.now() - t0;
+        let what;  // a label that throws must not break the paint it measures
+        try { what = label(this, args); } catch (e) { what = `${name} (unlabelled)`; }
+        log.push([what, ms]);
+      }
     };
   };
   const title = (plot) => { try { return String(plot.model.title.text).slice(0, 16); }
@@ -72,7 +79,7 @@ VALUES = {
 }
 
 
-async def run(target: bench.Target, control: str, quiet: float) -> dict[str, Any]:
+async def run(target: bench.Target, control: str, quiet: float, drag: bool) -> dict[str, Any]:
     from playwright.async_api import async_playwright
 
     per: dict[str, list[float]] = {}
@@ -89,10 +96,15 @@ async def run(target: bench.Target, control: str, quiet: float) -> dict[str, Any
             await page.js(HOOK)
             for value in VALUES[control]:
                 await page.js("() => { window.__answer.length = 0; }")
+                act = (
+                    (lambda v=value: page.drag_to(control, v, 0.3))
+                    if drag
+                    else (lambda v=value: page.type_value(control, v))
+                )
                 await bench.measure(
                     page,
-                    lambda v=value: page.type_value(control, v),
-                    kind="enter",
+                    act,
+                    kind="pointerup" if drag else "enter",
                     quiet_ms=quiet,
                     condition=bench._near(control, value),
                 )
@@ -106,28 +118,31 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--target", default="this=worktree")
     ap.add_argument("--control", choices=sorted(VALUES), default="chi_bm")
+    ap.add_argument("--drag", action="store_true", help="drag the slider instead of typing")
     ap.add_argument("--quiet", type=float, default=500.0, help="ms of quiet that ends an input")
     ap.add_argument("--top", type=int, default=25)
     ap.add_argument("--out", help="results/<out>.json (default browser_answer_<control>)")
     args = ap.parse_args()
     target = bench.Target.parse(args.target)
     try:
-        res = asyncio.run(run(target, args.control, args.quiet))
+        res = asyncio.run(run(target, args.control, args.quiet, args.drag))
     finally:
         target.cleanup()
     medians = sorted(
         ((what, statistics.median(v), len(v)) for what, v in res["per_item_ms"].items()),
         key=lambda row: -row[1],
     )
-    print(f"{args.control} typed, {target.label}: {len(VALUES[args.control])} answers")
+    how = "dragged" if args.drag else "typed"
+    print(f"{args.control} {how}, {target.label}: {len(VALUES[args.control])} inputs")
     print(_common.table(["what", "median ms", "calls"], medians[: args.top]))
     print(f"page errors: {res['page_errors']}")
     path = _common.write_json(
-        args.out or f"browser_answer_{args.control}",
+        args.out or f"browser_answer_{args.control}" + ("_drag" if args.drag else ""),
         {
             "machine": _common.machine_info(),
             "target": target.label,
             "control": args.control,
+            "input": how,
             "values": VALUES[args.control],
             "medians_ms": {what: ms for what, ms, _ in medians},
             **res,
