@@ -201,8 +201,8 @@ def test_notes_stand_beside_their_bands_and_clear_of_the_lambda_m_marker():
     assert notes["align"][k] == "right" and lo - 0.05 < notes["x"][k] < lo
     # the lambda_M line ends below every note (text hangs down from its y)
     marker_top = float(np.max(data.layers["lambda_m"]["force"]))
-    others = [notes["y"][i] for i, t in enumerate(notes["text"]) if "λ_M" not in t]
-    assert marker_top < min(others) - 0.05 * data.ylim[1]
+    assert not any("λ_M" in t for t in notes["text"])  # its own layer: lambda_note
+    assert marker_top < min(notes["y"]) - 0.05 * data.ylim[1]
 
 
 def test_lambda_m_and_critical_chi_are_marked():
@@ -573,6 +573,6 @@ def test_the_lambda_m_note_stands_on_the_side_with_room():
     # drawn wholly outside the frame; near the end it stands on the marker's left
     lo, hi = Muscle().family.domain
     for lam, side in ((lo, "left"), (1.15, "left"), (hi - 0.2, "right"), (hi, "right")):
-        notes = fig.force_length_data(Muscle(), lambda_m=lam).layers["notes"]
-        (k,) = [i for i, t in enumerate(notes["text"]) if "λ_M" in t]
-        assert notes["align"][k] == side and notes["x"][k] == lam
+        note = fig.force_length_data(Muscle(), lambda_m=lam).layers["lambda_note"]
+        assert "λ_M" in note["text"][0] and len(note["text"]) == 1
+        assert note["align"][0] == side and note["x"][0] == lam

@@ -136,8 +136,11 @@ def test_a_lambda_m_move_sends_only_the_marker_and_its_note(document):
     fig = BokehFigure(figures.with_lambda_m(base, 1.15))
     document.add_root(fig.figure)
     sent = _changed_columns(document, fig, figures.with_lambda_m(base, 0.9))
-    # the curves, the dips and the critical point are not sent again
-    assert set(sent) == {"lambda_m", "notes"}
+    # the curves, the dips, their notes and the critical point are not sent again
+    assert set(sent) == {"lambda_m", "lambda_note"}
+    # ... and drawn on the plot's overlay canvas: BokehJS repaints them alone
+    moving = [r for r in fig.renderers if getattr(r, "level", None) == "overlay"]
+    assert {fig.sources["lambda_m"], fig.sources["lambda_note"]} == {r.data_source for r in moving}
     (marker,) = [fig.sources["lambda_m"]]
     np.testing.assert_array_equal(marker.data["stretch"], [0.9, 0.9])
     assert summary(fig.figure) == summary(_fresh(figures.with_lambda_m(base, 0.9)))

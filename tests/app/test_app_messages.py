@@ -85,8 +85,8 @@ def test_only_changed_columns_are_sent():
     fig.show(figures.with_lambda_m(muscle_data, 1.25))  # made afresh, as each request does
     # the marker's fixed end and the notes' positions, colours and alignment stay
     assert sorted(sent) == [("stretch",), ("text", "x")]
-    shown = [t for t in fig.data.layers["notes"]["text"] if t]  # rows after it are empty
-    assert shown[-1].strip() == "λ_M = 1.25"
+    shown = [t for t in fig.data.layers["lambda_note"]["text"] if t]  # then empty rows
+    assert shown == [" λ_M = 1.25"]
     sent.clear()
     fig.show(figures.with_lambda_m(muscle_data, 1.25))
     assert sent == []

@@ -78,10 +78,11 @@ STATUS_RIGHT = """() => {
   const t = find(document);
   return t ? t.getBoundingClientRect().right : null;
 }"""
-#: every text note of the plots on screen: its text and how far (px) its drawn extent
-#: stays inside the plot's frame on the left and on the right (negative: cut off). The
-#: extent is measured with the note's own font (canvas measureText) from its anchor,
-#: mapped to the screen by the renderer's own x scale.
+#: every text note of the plots on screen: its text, how far (px) its drawn extent stays
+#: inside the plot's frame on the left and on the right (negative: cut off), its plot's
+#: id and its box [left, top, right, bottom] (px). The extent is measured with the
+#: note's own font (canvas measureText) from its anchor, mapped to the screen by the
+#: renderer's own scales.
 NOTE_MARGINS = """() => {
   const ctx = document.createElement('canvas').getContext('2d');
   const out = [];
@@ -103,11 +104,21 @@ NOTE_MARGINS = """() => {
           if (!text.trim() || !isFinite(d.x[i]) || !isFinite(d.y[i])) continue;
           const font = ['text_font_style', 'text_font_size', 'text_font'];
           ctx.font = font.map((p) => spec(p, i)).join(' ');
-          const w = Math.max(...text.split('\\n').map((l) => ctx.measureText(l).width));
+          const lines = text.split('\\n');
+          const w = Math.max(...lines.map((l) => ctx.measureText(l).width));
           const sx = rv.coordinates.x_scale.compute(d.x[i]);
+          const sy = rv.coordinates.y_scale.compute(d.y[i]);
           const align = spec('text_align', i);
           const left = align === 'right' ? sx - w : align === 'center' ? sx - w / 2 : sx;
-          out.push([text, left - frame.left, frame.right - (left + w)]);
+          // the ink of the lines, hanging from y (baseline top), a line height apart
+          ctx.textBaseline = 'top';
+          const first = ctx.measureText(lines[0]), last = ctx.measureText(lines.at(-1));
+          const px = parseFloat(ctx.font.match(/([0-9.]+)px/)[1]);
+          const step = px * (spec('text_line_height', i) ?? 1.2);
+          const top = sy - first.actualBoundingBoxAscent;
+          const bottom = sy + step * (lines.length - 1) + last.actualBoundingBoxDescent;
+          out.push([text, left - frame.left, frame.right - (left + w),
+                    v.model.id, [left, top, left + w, bottom]]);
         }
       }
     }
@@ -213,6 +224,21 @@ def outside(found: dict[str, dict[str, float] | None], viewport: dict[str, int])
         ):
             bad.append(f"{name}: {b} outside {viewport}")
     return bad
+
+
+def overlapping(notes: list[list]) -> list[tuple[str, str]]:
+    """Pairs of notes (of NOTE_MARGINS) of one plot whose boxes overlap."""
+    pairs = []
+    for i, (a, *_, plot_a, box_a) in enumerate(notes):
+        for b, *_, plot_b, box_b in notes[i + 1 :]:
+            if plot_a == plot_b and not (
+                box_a[2] <= box_b[0]
+                or box_b[2] <= box_a[0]
+                or box_a[3] <= box_b[1]
+                or box_b[3] <= box_a[1]
+            ):
+                pairs.append((a, b))
+    return pairs
 
 
 def reading_order(headings: list[list]) -> list[str]:
@@ -395,10 +421,11 @@ def test_the_plots_notes_and_the_sidebars_buttons_are_not_cut_off(browser, serve
     # at 1366 x 768 the force-length's "unremovable dip" note began 7 px left of its
     # frame, the spectrum's "unstable" note ended 1.5 px past it, the lambda_M note of
     # lambda_M = 1.75 was wholly outside the frame (at either size), and two of the
-    # paper's cases' buttons reached 1.7 px past the sidebar
+    # paper's cases' buttons reached 1.7 px past the sidebar; for lambda_M < 1 the
+    # lambda_M note crossed the unremovable dip's note
     context, page = open_at(browser, server, viewport)
     try:
-        for lam in ("1.15", "1.75", "1.31"):
+        for lam in ("1.15", "1.75", "1.31", "0.9", "0.45"):
             if lam != "1.15":
                 box = page.locator(".ctl-lambda_m input.bk-input").first
                 box.fill(lam)
@@ -407,9 +434,10 @@ def test_the_plots_notes_and_the_sidebars_buttons_are_not_cut_off(browser, serve
                     f"() => ({NOTE_MARGINS})().some((n) => n[0].includes('{lam}'))"
                 )
             found = page.evaluate(NOTE_MARGINS)
-            texts = " | ".join(t for t, _, _ in found)
+            texts = " | ".join(n[0] for n in found)
             assert "unremovable" in texts and "unstable" in texts and lam in texts, texts
             assert [n for n in found if min(n[1], n[2]) < 0] == [], (lam, found)
+            assert overlapping(found) == [], lam
         assert page.evaluate(SIDEBAR_OVERFLOW) == []
         assert page.console_errors == []
     finally:

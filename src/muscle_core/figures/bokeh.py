@@ -223,6 +223,8 @@ class BokehFigure:
                     data_source=self.sources[g.source],
                     view=views[g.source],
                     glyph=_glyph(g, self.mapper, data.layers[g.source]),
+                    # BokehJS repaints the overlay canvas alone when only these change
+                    level="overlay" if g.source in spec.moving else "glyph",
                 )
             self.renderers.append(r)
         plot.renderers = [r for r in self.renderers if isinstance(r, GlyphRenderer)]

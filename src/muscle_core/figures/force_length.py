@@ -43,10 +43,15 @@ _YFORCE = Axis("force F / F0")
 # notes on the dips sit in two rows above them (text hanging from NOTE_Y: the removable
 # dip; from NOTE_Y2: the unremovable one, beside its band), and the lambda_M marker stops
 # below both rows (LAMBDA_TOP), so that it never crosses a note.
-CURVE_TOP = 1.0 / 1.12
+CURVE_TOP = 1.0 / 1.25
+# The rows are a line of 16-px text apart in the dashboard's shortest frame (some 190 px
+# at 1366 x 768; tests/ui/test_ui_projector.py measures the notes' ink).
 NOTE_Y = 0.98
-NOTE_Y2 = 0.92
-LAMBDA_TOP = 0.84
+NOTE_Y2 = 0.89
+LAMBDA_TOP = 0.82
+#: ... and for lambda_M < 1, below the unremovable dip's two-line note, which its note
+#: would cross there (the curve stays under 1 F0, about 0.49 of the top, on l < 1)
+LAMBDA_LOW = 0.66
 #: points of the drawn curves over the family's domain (about one per screen pixel)
 CURVE_POINTS = 701
 #: the "unremovable" note ends this far (stretch units) left of its grey band
@@ -59,7 +64,9 @@ NOTE_MIN_WIDTH = 5e-3
 LAMBDA_NOTE_SPAN = 0.33
 
 #: the data layers of :func:`force_length_data`, bottom to top
-FORCE_LENGTH_LAYERS = ("unremovable", "dip", "curves", "critical", "lambda_m", "notes")
+FORCE_LENGTH_LAYERS = (
+    "unremovable", "dip", "curves", "critical", "notes", "lambda_m", "lambda_note",
+)  # fmt: skip
 
 
 def _corners(source: str, fill: str, alpha: float, label: str) -> Rects:
@@ -91,12 +98,16 @@ FORCE_LENGTH = register(
                 "critical", "stretch", "force", COLORS["critical"], 11, "diamond",
                 label="where χ_crit binds",
             ),
-            Line("lambda_m", "stretch", "force", COLORS["lambda_m"], 1.5, "dotted"),
             Text("notes", "x", "y", "text", "color", "align", size=NOTE_SIZE),
+            Line("lambda_m", "stretch", "force", COLORS["lambda_m"], 1.5, "dotted"),
+            Text("lambda_note", "x", "y", "text", COLORS["lambda_m"], "align", size=NOTE_SIZE),
         ),
         x=_XSTRETCH,
         y=_YFORCE,
         height=FIGURE_HEIGHT,
+        # a lambda_M move changes the marker and its note only: 9.7 ms of the page's
+        # script to repaint the whole plot (benchmarks/browser_answer.py)
+        moving=("lambda_m", "lambda_note"),
     ),
     FORCE_LENGTH_LAYERS,
 )  # fmt: skip
@@ -145,10 +156,11 @@ def force_length_data(
             "total": sc.total,
         },
         "critical": critical_cols,
-        "lambda_m": empty("stretch", "force"),
         "notes": {},
+        "lambda_m": empty("stretch", "force"),
+        "lambda_note": _aligned(notes([], [], []), "left"),
     }
-    static = _join(
+    layers["notes"] = _join(
         _styled(
             notes(
                 [0.5 * (a + b) for a, b in above],
@@ -170,20 +182,23 @@ def force_length_data(
             "right",
         ),
     )
-    layers["notes"] = static
     title = (
         f"Force-length ({muscle.curves}), a = {fmt(muscle.activation)}, "
         f"χ_BM = {fmt(muscle.chi_bm)}: critical χ_BM = {fmt(crit.chi)}"
         + (f" at λ = {crit.stretch:.3f}" if crit.stretch is not None else "")
     )
     lo, hi = muscle.family.domain
-    data = PlotData("force_length", layers, title, (lo, hi), (0.0, top), extra={"notes": static})
+    data = PlotData("force_length", layers, title, (lo, hi), (0.0, top))
     return data if lambda_m is None else with_lambda_m(data, lambda_m)
 
 
 def _styled(cols: Columns, color: str, align: str) -> Columns:
     n = len(cols["text"])
     return {**cols, "color": [color] * n, "align": [align] * n}
+
+
+def _aligned(cols: Columns, align: str) -> Columns:
+    return {**cols, "align": [align] * len(cols["text"])}
 
 
 def _join(*parts: Columns) -> Columns:
@@ -209,19 +224,20 @@ def stretch_grid(lo: float, hi: float, points: int = CURVE_POINTS) -> np.ndarray
 def with_lambda_m(data: PlotData, lambda_m: float | None) -> PlotData:
     """``data`` (of :func:`force_length_data`) with lambda_M marked (None: unmarked)."""
     top = data.ylim[1]
-    static = data.extra["notes"]
     if lambda_m is None:
-        return data.with_layers(lambda_m=empty("stretch", "force"), notes=static)
+        unmarked = _aligned(notes([], [], []), "left")
+        return data.with_layers(lambda_m=empty("stretch", "force"), lambda_note=unmarked)
     lam = float(lambda_m)
     lo, hi = data.xlim
+    y = top * (LAMBDA_LOW if lam < 1.0 else LAMBDA_TOP)
     if lam + LAMBDA_NOTE_SPAN * (hi - lo) <= hi:
-        note, align = notes([lam], [top * LAMBDA_TOP], [f" λ_M = {lam:.3g}"]), "left"
+        note, align = notes([lam], [y], [f" λ_M = {lam:.3g}"]), "left"
     else:
         # two short lines: one would reach the unremovable dip's note in a narrow frame
-        note, align = notes([lam], [top * LAMBDA_TOP], [f"λ_M = \n{lam:.3g} "]), "right"
+        note, align = notes([lam], [y], [f"λ_M = \n{lam:.3g} "]), "right"
     return data.with_layers(
-        lambda_m=vertical(lam, 0.0, top * LAMBDA_TOP, "stretch", "force"),
-        notes=_join(static, _styled(note, COLORS["lambda_m"], align)),
+        lambda_m=vertical(lam, 0.0, y, "stretch", "force"),
+        lambda_note=_aligned(note, align),
     )
 
 

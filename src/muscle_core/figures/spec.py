@@ -216,6 +216,9 @@ class FigureSpec:
     height : Bokeh height, screen pixels (the width follows the page), or
     frame : a fixed (width, height) of the Bokeh plotting area instead.
     inches : matplotlib figure size; ``aspect``: matplotlib axes box aspect (h / w) or None.
+    moving : layers that change on their own (a marker): Bokeh draws their glyphs on the
+        plot's overlay canvas, above the others, so that a change of them alone repaints
+        them only, not the whole plot.
     """
 
     glyphs: tuple[Glyph, ...]
@@ -231,6 +234,7 @@ class FigureSpec:
     inches: tuple[float, float] = (7.0, 4.0)
     aspect: float | None = None
     grid: bool = True
+    moving: tuple[str, ...] = ()
 
     def sources(self) -> list[str]:
         """The data layers read, in the order of their first glyph."""
