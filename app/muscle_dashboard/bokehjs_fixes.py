@@ -1,23 +1,33 @@
-"""A contained fix for a cost that BokehJS 3.9 pays in the browser on every plot paint.
+"""Contained fixes for two costs that BokehJS 3.9 pays in the browser on every plot paint.
 
-Every renderer of a plot (each glyph renderer, axis, grid, title, legend) has a small
-``<style>`` of its own that places its element: ``RendererView.paint`` calls
-``update_position``, which sets that stylesheet's text (``InlineStyleSheet._update``:
-``el.textContent = css``) on *every* paint, the same text or not. A rewritten sheet
-marks its element's style dirty, and the renderer's visuals then read their CSS
-properties (``VisualProperties._get_css_value``: ``getComputedStyle``), which restyles
-the element at once. In Debian's Chromium, traced during a lambda_M drag at N = 17
-(benchmarks/browser_profile.py --case drag), that was 85 style recalculations of one
-element each, 0.5-1.5 ms apiece, some 15-23 ms of every frame of the three plots (frames
-of 63-91 ms); with same-text writes skipped, none of them (each frame's style time 6-8 ms).
+1. **Position stylesheets rewritten.** Every renderer of a plot (each glyph renderer,
+   axis, grid, title, legend) has a small ``<style>`` of its own that places its
+   element: ``RendererView.paint`` calls ``update_position``, which sets that
+   stylesheet's text (``InlineStyleSheet._update``: ``el.textContent = css``) on *every*
+   paint, the same text or not. A rewritten sheet marks its element's style dirty, and
+   the renderer's visuals then read their CSS properties (see 2), which restyles the
+   element at once. In Debian's Chromium, traced during a lambda_M drag at N = 17
+   (benchmarks/browser_profile.py --case drag), that was 85 style recalculations of one
+   element each, 0.5-1.5 ms apiece, some 15-23 ms of every frame of the three plots
+   (frames of 63-91 ms); with same-text writes skipped, none of them (each frame's style
+   time 6-8 ms). The fix skips a write whose text is the sheet's text already; a new
+   text is written as before.
+2. **Visuals read from CSS.** A visual property (a line's colour, width, dash, ...; a
+   fill's, a hatch's, a text's) is read first from a CSS custom property of the
+   renderer's element (``VisualProperties._get_css_value``: ``getComputedStyle(el)
+   .getPropertyValue("--bk-line-color")`` and so on), and from the model only when that
+   is empty: some ten calls per renderer per paint. No stylesheet of this page sets such
+   a property (Bokeh's, Panel's and the app's; tests/ui/test_ui_browser.py checks the
+   page's sheets), so the fix answers "" without asking. lambda_M typed at N = 17
+   (benchmarks/browser_answer.py, 12 answers): the spectrum's paint 12.6 -> 8.2 ms. A
+   page that themes Bokeh's visuals through those CSS properties must not use it.
 
-The fix skips a write whose text is the sheet's text already; a new text is written as
-before. It is installed in the page when its document is ready (:func:`install`), only
-on the BokehJS versions it was checked on (:data:`CHECKED`, read in the browser from
+Both are installed in the page when its document is ready (:func:`install`), only on the
+BokehJS versions they were checked on (:data:`CHECKED`, read in the browser from
 ``Bokeh.version``), and not at all with ``MUSCLE_DASHBOARD_BOKEH_FIXES=0`` (as
-:mod:`.bokeh_fixes`). It reaches BokehJS through ``Bokeh.require("core/dom")``, which is
-not a public API: hence the version gate. The upstream report:
-docs/upstream-bokehjs-position-stylesheets.md.
+:mod:`.bokeh_fixes`). They reach BokehJS through ``Bokeh.require`` ("core/dom",
+"core/visuals/visual"), which is not a public API: hence the version gate. The upstream
+report: docs/upstream-bokehjs-position-stylesheets.md.
 """
 
 from __future__ import annotations
@@ -29,11 +39,13 @@ from bokeh.models import CustomJS
 
 __all__ = ["CHECKED", "SAME_TEXT", "install"]
 
-#: BokehJS versions the fix was checked on (their InlineStyleSheet._update is one line)
+#: BokehJS versions the fixes were checked on (their InlineStyleSheet._update is one line,
+#: VisualProperties._get_css_value two)
 CHECKED = ("3.9.2",)
 
-#: the page's script; ``checked``: CHECKED. Sets window.__muscle_same_css to whether the
-#: fix is in use (the tests read it).
+#: the page's script; ``checked``: CHECKED. Sets window.__muscle_same_css and
+#: window.__muscle_no_css_visuals to whether the fixes are in use (the tests read them);
+#: the original _get_css_value is kept as VisualProperties.prototype.__muscle_css_value.
 SAME_TEXT = """
 const Sheet = checked.includes(Bokeh.version) ? Bokeh.require("core/dom").InlineStyleSheet : null;
 if (Sheet != null && !Sheet.prototype.__muscle_same_text) {
@@ -44,6 +56,13 @@ if (Sheet != null && !Sheet.prototype.__muscle_same_text) {
   Sheet.prototype.__muscle_same_text = true;
 }
 window.__muscle_same_css = Sheet != null;
+const Visual = checked.includes(Bokeh.version)
+  ? Bokeh.require("core/visuals/visual").VisualProperties : null;
+if (Visual != null && !Visual.prototype.__muscle_css_value) {
+  Visual.prototype.__muscle_css_value = Visual.prototype._get_css_value;
+  Visual.prototype._get_css_value = function (_name) { return ""; };
+}
+window.__muscle_no_css_visuals = Visual != null;
 """
 
 

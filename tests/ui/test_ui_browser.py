@@ -383,6 +383,89 @@ def test_a_changed_position_stylesheet_is_still_written(page, server):
     assert all(a < b - 50 for a, b in zip(after, before, strict=True)), (before, after)
 
 
+# Every CSS rule text of the page, its shadow roots' sheets included.
+SHEET_TEXTS = """() => {
+  const texts = [];
+  const rules = (sheet) => {
+    try { for (const r of sheet.cssRules) texts.push(r.cssText); } catch (e) { /* foreign */ }
+  };
+  const dig = (root) => {
+    for (const sheet of root.styleSheets ?? []) rules(sheet);
+    for (const sheet of root.adoptedStyleSheets ?? []) rules(sheet);
+    for (const el of root.querySelectorAll("*")) if (el.shadowRoot) dig(el.shadowRoot);
+  };
+  dig(document);
+  return texts;
+}"""
+
+# Each displayed plot repainted with BokehJS's own _get_css_value (recording what it read)
+# and with the fix's: the getComputedStyle calls of each paint, and the non-empty values
+# that BokehJS's own read (the fix answers "" to all).
+CSS_VISUALS = (
+    "async () => {"
+    + _VIEWS
+    + """
+  const Visual = Bokeh.require("core/visuals/visual").VisualProperties.prototype;
+  const fixed = Visual._get_css_value, own = Visual.__muscle_css_value;
+  const plots = all.filter((v) => v.model && v.frame && v.canvas_view && v.is_displayed);
+  const paint = async (plot, fn) => {
+    Visual._get_css_value = fn;
+    let calls = 0;
+    const style = window.getComputedStyle;
+    window.getComputedStyle = function (...args) { calls++; return style.apply(this, args); };
+    try {
+      plot.request_paint();  // every renderer paints
+      await new Promise((r) => requestAnimationFrame(() => setTimeout(r, 50)));
+    } finally {
+      window.getComputedStyle = style;
+      Visual._get_css_value = fixed;
+    }
+    return calls;
+  };
+  const out = [];
+  for (const plot of plots) {
+    const read = [];
+    let reads = 0;
+    const recorded = function (name) {
+      const value = own.call(this, name);
+      reads++;
+      if (value !== "") read.push([name, value]);
+      return value;
+    };
+    const own_calls = await paint(plot, recorded);
+    const fixed_calls = await paint(plot, fixed);
+    out.push({own_calls, fixed_calls, reads, read});
+  }
+  return out;
+}"""
+)
+
+
+def test_no_stylesheet_of_the_page_sets_bokehs_visual_css_properties(page, server):
+    # bokehjs_fixes answers "" for them without asking: a sheet that set one (a theme
+    # of Bokeh's visuals through CSS) would be ignored
+    open_page(page, server)
+    wait_verdict(page, "splits")
+    texts = page.evaluate(SHEET_TEXTS)
+    assert len(texts) > 100, len(texts)
+    visual = re.compile(r"--bk-[a-z-]*(line|fill|hatch|text)-[a-z-]+\s*:")
+    assert [t for t in texts if visual.search(t)] == []
+    assert page.evaluate("() => window.__muscle_no_css_visuals") is True
+
+
+def test_a_repaint_reads_no_visual_from_css_and_bokehs_own_reads_found_none(page, server):
+    open_page(page, server)
+    wait_verdict(page, "splits")
+    page.wait_for_function("() => window.__muscle_no_css_visuals === true")
+    plots = page.evaluate(CSS_VISUALS)
+    assert len(plots) >= 3, plots
+    for plot in plots:
+        # BokehJS's own asked the element's style for every visual of every renderer,
+        # and every answer was empty: "" without asking draws the same
+        assert plot["reads"] >= 100 and plot["read"] == [], plot
+        assert plot["own_calls"] >= 100 and plot["fixed_calls"] < plot["own_calls"] / 4, plot
+
+
 # For each plot, the width of its x axis's element as laid out (its position sheet gives
 # it its size).
 AXIS_WIDTHS = (
