@@ -19,7 +19,8 @@
    is empty: some ten calls per renderer per paint. No stylesheet of this page sets such
    a property (Bokeh's, Panel's and the app's; tests/ui/test_ui_browser.py checks the
    page's sheets), so the fix answers "" without asking. lambda_M typed at N = 17
-   (benchmarks/browser_answer.py, 12 answers): the spectrum's paint 12.6 -> 8.2 ms. A
+   (benchmarks/browser_answer.py, 12 answers, medians, without -> with): the spectrum's
+   paint 10.8 -> 8.4 ms, the chain's 5.7 -> 5.2 ms, the answer's patch 10.1 -> 7.9 ms. A
    page that themes Bokeh's visuals through those CSS properties must not use it.
 
 Both are installed in the page when its document is ready (:func:`install`), only on the
