@@ -145,6 +145,7 @@ class LiveFigure:
         *,
         title_chars: int | None = None,
         title_lines: int = 1,
+        colorbar_border: int = COLORBAR_BORDER,
     ) -> None:
         self.header = header
         #: a plot's title does not wrap: in a narrow column its lines are broken after a
@@ -155,7 +156,7 @@ class LiveFigure:
         self._data = data
         self.drawn = BokehFigure(self._titled(data))
         if self.drawn.mapper is not None:
-            self.drawn.figure.min_border_right = COLORBAR_BORDER
+            self.drawn.figure.min_border_right = colorbar_border
         self.heading = heading(header) if header is not None else None
 
     def _titled(self, data: PlotData) -> PlotData:

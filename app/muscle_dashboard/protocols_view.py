@@ -278,6 +278,9 @@ class ProtocolsView:
             titin_map(Muscle(**{k: getattr(muscle, k) for k in MUSCLE_FIELDS}), st.segments, final),
             text.PROTOCOL_TITIN,
             HEADERS["titin"],
+            # its colour bar as wide as it needs, not the live chain's steady 140 px: at
+            # 1366 px that left the map a frame of 130 px (it changes with a new run only)
+            colorbar_border=0,
         )
         self.measures = Div(
             text='<div class="protocol-measures" data-state="computing"><b>Computing…</b></div>',

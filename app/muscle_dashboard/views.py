@@ -23,7 +23,7 @@ from muscle_core import figures
 from muscle_core.figures import PlotData
 from muscle_core.results import SimulationResult
 
-from .live import LiveFigure
+from .live import COLORBAR_BORDER, LiveFigure
 from .player import FramePlayer
 
 __all__ = [
@@ -58,9 +58,16 @@ class FigureView:
         *,
         title_chars: int | None = None,
         title_lines: int = 1,
+        colorbar_border: int = COLORBAR_BORDER,
         **params: Any,
     ):
-        self.figure = LiveFigure(initial, header, title_chars=title_chars, title_lines=title_lines)
+        self.figure = LiveFigure(
+            initial,
+            header,
+            title_chars=title_chars,
+            title_lines=title_lines,
+            colorbar_border=colorbar_border,
+        )
         self.text = text
         self._params = params
 

@@ -158,6 +158,18 @@ PLOT_TITLES = """() => {
   for (const r of Object.values(Bokeh.index)) walk(r);
   return out;
 }"""
+#: the frame width (px) of the plot whose title starts "Titin"
+TITIN_FRAME_WIDTH = """() => {
+  let out = null;
+  const walk = (v) => {
+    const m = v.model;
+    if (m && m.type === 'Plot' && String(m.title?.text ?? '').startsWith('Titin'))
+      out = v.frame.bbox.width;
+    for (const c of (v.child_views ?? [])) walk(c);
+  };
+  for (const r of Object.values(Bokeh.index)) walk(r);
+  return out;
+}"""
 #: the sidebar's buttons that reach past its right edge (px), through the shadow roots
 SIDEBAR_OVERFLOW = """() => {
   const side = document.querySelector('#sidebar').getBoundingClientRect();
@@ -456,6 +468,10 @@ def test_no_plot_title_is_cut_off_at_1366(browser, server):
         titles = page.evaluate(PLOT_TITLES)
         assert len(titles) >= 4 and any("Titin" in t for t in titles), titles
         assert page.evaluate(TITLE_OVERFLOW) == []
+        # the titin map's frame: 130 px when its colour bar had the live chain's 140-px
+        # border; the bar sized to its labels leaves it 168 px
+        frame = page.evaluate(TITIN_FRAME_WIDTH)
+        assert frame is not None and frame >= 160, frame
         assert page.console_errors == []
     finally:
         context.close()
