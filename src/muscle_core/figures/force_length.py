@@ -129,9 +129,10 @@ def force_length_data(
     part chi_BM can remove (``dip``, l >= 1) and the part it cannot (``unremovable``,
     l < 1, where F_NH = 0); ``critical`` is the point where the critical chi_BM binds
     (:meth:`Muscle.critical_chi`, also in the title); ``notes`` label the dips (columns
-    x, y, text and each note's color and align; ``extra["notes"]`` holds them without
-    the lambda_M note). ``critical`` and ``dips``, if given, must be that muscle's (a
-    cache may pass them). ``lambda_m``, if given, is marked (:func:`with_lambda_m`).
+    x, y, text and each note's color and align). ``critical`` and ``dips``, if given,
+    must be that muscle's (a cache may pass them). ``lambda_m``, if given, is marked
+    (:func:`with_lambda_m`: the layers ``lambda_m``, the marker, and ``lambda_note``, its
+    note, both drawn on Bokeh's overlay canvas).
     """
     sc = muscle.static_curve(stretch_grid(*muscle.family.domain))
     crit = muscle.critical_chi() if critical is None else critical
@@ -158,7 +159,7 @@ def force_length_data(
         "critical": critical_cols,
         "notes": {},
         "lambda_m": empty("stretch", "force"),
-        "lambda_note": _aligned(notes([], [], []), "left"),
+        "lambda_note": _unmarked(),
     }
     layers["notes"] = _join(
         _styled(
@@ -201,6 +202,11 @@ def _aligned(cols: Columns, align: str) -> Columns:
     return {**cols, "align": [align] * len(cols["text"])}
 
 
+def _unmarked() -> Columns:
+    """The lambda_M note's layer with no lambda_M."""
+    return _aligned(notes([], [], []), "left")
+
+
 def _join(*parts: Columns) -> Columns:
     """Rows of several note layers in one (same columns)."""
     out: Columns = {}
@@ -225,8 +231,7 @@ def with_lambda_m(data: PlotData, lambda_m: float | None) -> PlotData:
     """``data`` (of :func:`force_length_data`) with lambda_M marked (None: unmarked)."""
     top = data.ylim[1]
     if lambda_m is None:
-        unmarked = _aligned(notes([], [], []), "left")
-        return data.with_layers(lambda_m=empty("stretch", "force"), lambda_note=unmarked)
+        return data.with_layers(lambda_m=empty("stretch", "force"), lambda_note=_unmarked())
     lam = float(lambda_m)
     lo, hi = data.xlim
     y = top * (LAMBDA_LOW if lam < 1.0 else LAMBDA_TOP)
