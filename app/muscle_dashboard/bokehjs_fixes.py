@@ -1,4 +1,4 @@
-"""Contained fixes for two costs that BokehJS 3.9 pays in the browser on every plot paint.
+"""Contained fixes for three costs that BokehJS 3.9 pays in the browser on every plot paint.
 
 1. **Position stylesheets rewritten.** Every renderer of a plot (each glyph renderer,
    axis, grid, title, legend) has a small ``<style>`` of its own that places its
@@ -22,13 +22,23 @@
    (benchmarks/browser_answer.py, 12 answers, medians, without -> with): the spectrum's
    paint 10.8 -> 8.4 ms, the chain's 5.7 -> 5.2 ms, the answer's patch 10.1 -> 7.9 ms. A
    page that themes Bokeh's visuals through those CSS properties must not use it.
+3. **A colour bar rebuilt for colours that did not change its scale.** A continuous
+   colour mapper signals ``metrics_change`` each time it maps colours
+   (``ContinuousColorMapper._v_compute``), whether its low and high moved or not. Its
+   colour bar then builds a new canvas of its palette (``ColorBarView._metrics_changed``:
+   createElement, getContext, getImageData, putImageData) and asks the whole plot to be
+   laid out and repainted. The live chain's mapper has a fixed low and high, yet its bar
+   was rebuilt 7 times in each lambda_M answer (4-9 ms of script) and once in each frame
+   of the animation. The fix rebuilds a bar only when what it draws from changed: the
+   mapper's metrics (low, high, binning), its palette, the bar's display_low and
+   display_high.
 
-Both are installed in the page when its document is ready (:func:`install`), only on the
+All are installed in the page when its document is ready (:func:`install`), only on the
 BokehJS versions they were checked on (:data:`CHECKED`, read in the browser from
 ``Bokeh.version``), and not at all with ``MUSCLE_DASHBOARD_BOKEH_FIXES=0`` (as
 :mod:`.bokeh_fixes`). They reach BokehJS through ``Bokeh.require`` ("core/dom",
-"core/visuals/visual"), which is not a public API: hence the version gate. The upstream
-report: docs/upstream-bokehjs-position-stylesheets.md.
+"core/visuals/visual", "models/annotations/color_bar"), which is not a public API: hence
+the version gate. The upstream report: docs/upstream-bokehjs-position-stylesheets.md.
 """
 
 from __future__ import annotations
@@ -41,12 +51,15 @@ from bokeh.models import CustomJS
 __all__ = ["CHECKED", "SAME_TEXT", "install"]
 
 #: BokehJS versions the fixes were checked on (their InlineStyleSheet._update is one line,
-#: VisualProperties._get_css_value two)
+#: VisualProperties._get_css_value two, ColorBarView._metrics_changed reads only the
+#: metrics, the palette and display_low/high)
 CHECKED = ("3.9.2",)
 
-#: the page's script; ``checked``: CHECKED. Sets window.__muscle_same_css and
-#: window.__muscle_no_css_visuals to whether the fixes are in use (the tests read them);
-#: the original _get_css_value is kept as VisualProperties.prototype.__muscle_css_value.
+#: the page's script; ``checked``: CHECKED. Sets window.__muscle_same_css,
+#: window.__muscle_no_css_visuals and window.__muscle_same_bar to whether the fixes are in
+#: use (the tests read them); the original _get_css_value is kept as
+#: VisualProperties.prototype.__muscle_css_value, _metrics_changed as
+#: ColorBarView.prototype.__muscle_metrics_changed.
 SAME_TEXT = """
 const Sheet = checked.includes(Bokeh.version) ? Bokeh.require("core/dom").InlineStyleSheet : null;
 if (Sheet != null && !Sheet.prototype.__muscle_same_text) {
@@ -64,6 +77,24 @@ if (Visual != null && !Visual.prototype.__muscle_css_value) {
   Visual.prototype._get_css_value = function (_name) { return ""; };
 }
 window.__muscle_no_css_visuals = Visual != null;
+const Bar = checked.includes(Bokeh.version)
+  ? Bokeh.require("models/annotations/color_bar").ColorBarView : null;
+if (Bar != null && !Bar.prototype.__muscle_metrics_changed) {
+  Bar.prototype.__muscle_metrics_changed = Bar.prototype._metrics_changed;
+  Bar.prototype._metrics_changed = function () {
+    const {metrics, palette} = this.color_mapper;
+    const {display_low, display_high} = this.model;
+    const key = [metrics.min, metrics.max, metrics.binning == null ? null
+                 : Array.from(metrics.binning).join(), display_low, display_high];
+    const last = this.__muscle_bar_key;
+    if (last != null && palette === this.__muscle_bar_palette
+        && key.every((v, i) => Object.is(v, last[i]))) return;
+    this.__muscle_bar_key = key;
+    this.__muscle_bar_palette = palette;
+    this.__muscle_metrics_changed();
+  };
+}
+window.__muscle_same_bar = Bar != null;
 """
 
 

@@ -477,3 +477,52 @@ AXIS_WIDTHS = (
             .map((axis) => Math.round(axis.el.getBoundingClientRect().width));
 }"""
 )
+
+
+# Counts, from now on, the colour bars' metrics signals and the rebuilds of their image.
+BAR_COUNTS = """() => {
+  const Bar = Bokeh.require("models/annotations/color_bar").ColorBarView.prototype;
+  const c = (window.__bar = {signals: 0, rebuilds: 0});
+  if (!Bar.__counted) {
+    const signal = Bar._metrics_changed, image = Bar._set_canvas_image;
+    Bar._metrics_changed = function () { window.__bar.signals++; return signal.call(this); };
+    Bar._set_canvas_image = function () { window.__bar.rebuilds++; return image.call(this); };
+    Bar.__counted = true;
+  }
+  return c;
+}"""
+
+
+def test_the_animation_does_not_rebuild_the_chains_colour_bar(page, server):
+    # its mapper signals new metrics at every frame (BokehJS maps the colours), though
+    # its low and high stay: the bar was rebuilt and the plot laid out each time
+    open_page(page, server)
+    wait_verdict(page, "splits")
+    page.wait_for_function("() => window.__muscle_same_bar === true")
+    page.evaluate(BAR_COUNTS)
+    play = page.locator(".player-play button").first
+    play.click()
+    page.wait_for_function("() => window.__bar.signals >= 5", timeout=60_000)
+    counted = page.evaluate("() => [window.__bar.signals, window.__bar.rebuilds]")
+    page.wait_for_function("(n) => window.__bar.signals >= n + 10", arg=counted[0], timeout=60_000)
+    play.click()  # pause
+    # ten frames after the first five: the same low and high, no rebuild
+    assert page.evaluate("() => window.__bar.rebuilds") == counted[1], counted
+    # a new low or high is drawn: the bar's scale follows the mapper
+    moved = page.evaluate(
+        "async () => {"
+        + _MODELS
+        + _VIEWS
+        + """
+  const bars = all.flatMap((v) => v.renderer_views ? [...v.renderer_views.values()] : []);
+  const bar = bars.find((v) => v.model.type === "ColorBar");
+  const mapper = bar.model.color_mapper;
+  window.__bar.rebuilds = 0;
+  mapper.high = mapper.high + 1;
+  await new Promise((r) => requestAnimationFrame(() => setTimeout(r, 50)));
+  return [window.__bar.rebuilds, bar._major_range.end, mapper.high];
+}"""
+    )
+    assert moved[0] == 1 and moved[1] == moved[2], moved
+    assert page.console_errors == []
+
