@@ -162,6 +162,8 @@ class SliderControl(_Control):
         self.pending: Any = None
         #: the last value the hand set the model to
         self._hand: Any = None
+        #: the hand let go of the slider (ModelControls)
+        self.released: Callable[[], None] = lambda: None
 
     def _build(self) -> Any:
         v = self.value
@@ -188,7 +190,24 @@ class SliderControl(_Control):
         )
         self.box.on_change("value", self._typed)
         self.slider.on_change("value", self._slid)
+        self.slider.on_change("value_throttled", self._released)
         return [self.box, self.slider]
+
+    @property
+    def dragging(self) -> bool:
+        """Is the hand still on the slider? BokehJS sends ``value_throttled`` only at the
+        release, so a hand's position beyond it is a drag's."""
+        if self._hand is None or self._root is None:
+            return False
+        released = self.slider.value_throttled
+        return released is None or self._rounded(released) != self._hand
+
+    def _rounded(self, raw: Any) -> Any:
+        return round(raw) if self.integer else round(float(raw), 10)
+
+    def _released(self, _attr: str, _old: Any, _new: Any) -> None:
+        if not self.dragging:
+            self.released()
 
     def _show(self, value: Any) -> None:
         self.box.value = value
@@ -210,7 +229,7 @@ class SliderControl(_Control):
 
     def _slid(self, _attr: str, _old: Any, new: Any) -> None:
         if not self._syncing and new != self.value:
-            value = round(new) if self.integer else round(float(new), 10)
+            value = self._rounded(new)
             if self.busy():  # a drag: the newest position waits for the answer in work
                 self.pending = value
                 return
@@ -314,6 +333,7 @@ class ModelControls:
         refuse: Refuse,
         busy: Callable[[], bool] | None = None,
         later: Callable[[], bool] | None = None,
+        released: Callable[[], None] | None = None,
     ) -> None:
         self.muscle, self.chain = muscle, chain
         self.toggle_more: Callable[..., None] | None = None
@@ -395,8 +415,11 @@ class ModelControls:
         main, more = [InlineStyleSheet(css=INPUT_CSS)], [InlineStyleSheet(css=INPUT_CSS)]
         for name, control in self.widgets.items():
             control.stylesheets = main if name in self.MAIN else more
-            if busy is not None and isinstance(control, SliderControl):
-                control.busy = busy
+            if isinstance(control, SliderControl):
+                if busy is not None:
+                    control.busy = busy
+                if released is not None:
+                    control.released = released
             if later is not None:
                 control.later = later
         self._perturb: Button | None = None  # fmt: skip
@@ -417,6 +440,10 @@ class ModelControls:
         return any(
             isinstance(c, SliderControl) and c.pending is not None for c in self.widgets.values()
         )
+
+    def dragging(self) -> bool:
+        """Whether the hand is still on a slider (its release is yet to come)."""
+        return any(isinstance(c, SliderControl) and c.dragging for c in self.widgets.values())
 
     def refresh_stale(self) -> None:
         """Show the controls the model's newest values they have not shown yet (``later``:

@@ -149,6 +149,7 @@ class Dashboard:
             refuse=self.show_messages,
             busy=lambda: self.scheduler.busy,
             later=lambda: self.echo_with_answer,
+            released=self._released,
         )
         self.presets = Presets(self.apply_preset)
         assert first.force_length and first.spectrum and first.result
@@ -561,17 +562,28 @@ class Dashboard:
             t0 = self._t_request.get(out.id)
             self.last_update_ms = None if t0 is None else 1e3 * (time.perf_counter() - t0)
             self.status.show(status_html(out, server_ms=self.last_update_ms))
-            if self._location is not None and not self.controls.moving():
-                # not an answer to a drag's earlier position: each new address is a
-                # pushState in the browser (a history entry, and 3.6 ms of the page's main
-                # thread in a traced update), and the drag's last answer writes it anyway
-                urlstate.write(self._location, self.muscle, self.chain)
+            if not self.controls.moving() and not self.controls.dragging():
+                # not during a drag: each new address is a pushState in the browser (a
+                # history entry, and 3-7 ms of the page's main thread with the style
+                # recalculation it causes), and the release or its answer writes it
+                self._write_url()
             if out.stopped:
                 self.show_messages([STOPPED], heading="Run stopped:")
         finally:
             if not self.scheduler.busy:
                 self.spinner.visible = False
                 self._set_loading(False)
+
+    def _write_url(self) -> None:
+        if self._location is not None:
+            urlstate.write(self._location, self.muscle, self.chain)
+
+    def _released(self) -> None:
+        """The hand let go of a slider: the address of the answer on screen, unless an
+        answer is still in work or waits (it writes the address when shown)."""
+        if not self.scheduler.busy and not self.controls.moving():
+            with self._held():
+                self._write_url()
 
     def _on_frame(self, time_s: float) -> None:
         if self._trajectories is not None and not self._map_tab_hidden:

@@ -76,18 +76,29 @@ def test_the_echo_of_the_hands_own_value_is_not_sent_back_to_the_handle(document
     assert lam.slider.value == 1.075
 
 
-def test_the_address_is_written_for_a_drags_last_answer_only(document):
-    """An answer to an earlier position of a drag, with a newer one waiting, does not
-    change the address: each change is a history entry in the browser (and a pushState
-    on the page's busiest moments). The last answer does, and a typed value at once."""
+def _watched_address(dash):
     from panel.io.location import Location
 
-    pool = ManualExecutor()
-    dash = _served_like(document, pool)
     loc = Location(pathname="/app", search="")
     dash._link_url(loc)
     searches = [loc.search]
     loc.param.watch(lambda e: searches.append(e.new), "search")
+    return searches
+
+
+def _release(slider):
+    # what BokehJS sends when the hand lets go (value_throttled is read-only in Python)
+    slider.set_from_json("value_throttled", slider.value)
+
+
+def test_the_address_is_written_at_a_drags_release_only(document):
+    """During a drag no answer changes the address: each change is a history entry in
+    the browser and a pushState on the page's busiest moments. The release does (the
+    answer on screen's), or the answer still in work when it comes; a typed value's
+    answer at once."""
+    pool = ManualExecutor()
+    dash = _served_like(document, pool)
+    searches = _watched_address(dash)
     lam = dash.controls.lambda_m
     lam.slider.value = 1.45
     lam.slider.value = 1.40  # waits
@@ -96,9 +107,29 @@ def test_the_address_is_written_for_a_drags_last_answer_only(document):
     lam.slider.value = 1.35  # the drag goes on while 1.40 is in work
     pool.finish(1)
     assert len(searches) == 1
-    pool.finish(2)  # the drag's last position: its address
-    assert dash.current.snapshot.lambda_m == 1.35
+    pool.finish(2)  # the drag's last position, shown: the hand is still down
+    assert dash.current.snapshot.lambda_m == 1.35 and len(searches) == 1
+    _release(lam.slider)  # let go: the address of what is on screen
     assert len(searches) == 2 and "lambda_m=1.35" in searches[-1]
     lam.box.value = 1.2  # typed: its answer writes the address
     pool.finish(3)
+    assert len(searches) == 3 and "lambda_m=1.2" in searches[-1]
+
+
+def test_a_release_while_its_answer_is_in_work_leaves_the_address_to_that_answer(document):
+    pool = ManualExecutor()
+    dash = _served_like(document, pool)
+    searches = _watched_address(dash)
+    lam = dash.controls.lambda_m
+    lam.slider.value = 1.3
+    _release(lam.slider)  # a click on the track: moved and released at once
+    assert len(searches) == 1  # nothing written before the answer
+    pool.finish(0)
+    assert len(searches) == 2 and "lambda_m=1.3" in searches[-1]
+    lam.slider.value = 1.25
+    pool.finish(1)  # a drag's answer, the hand still down
+    lam.slider.value = 1.2  # the hand moves on, and lets go while 1.2 is in work
+    _release(lam.slider)
+    assert len(searches) == 2
+    pool.finish(2)
     assert len(searches) == 3 and "lambda_m=1.2" in searches[-1]

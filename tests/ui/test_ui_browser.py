@@ -526,3 +526,32 @@ def test_the_animation_does_not_rebuild_the_chains_colour_bar(page, server):
     assert moved[0] == 1 and moved[1] == moved[2], moved
     assert page.console_errors == []
 
+
+def test_a_dragged_slider_writes_the_address_at_its_release(page, server):
+    # a new address is a pushState (and a style recalculation) on the page's busiest
+    # moments: not while the hand is down, though the answers follow it
+    open_page(page, server)
+    wait_verdict(page, "splits")
+    page.wait_for_timeout(1000)
+    before = page.evaluate("() => location.search")
+    box = page.locator(".ctl-lambda_m input.bk-input").first
+    shown = box.input_value()
+    knob = page.locator(".slider-lambda_m .noUi-handle").first.bounding_box()
+    x, y = knob["x"] + knob["width"] / 2, knob["y"] + knob["height"] / 2
+    page.mouse.move(x, y)
+    page.mouse.down()
+    page.mouse.move(x - 80, y, steps=6)
+    # the answer to the new position is shown (the box shows it) with the hand still down
+    expect(box).not_to_have_value(shown)
+    page.wait_for_timeout(1000)
+    held = box.input_value()
+    assert held != shown
+    assert page.evaluate("() => location.search") == before
+    page.mouse.up()
+    value = float(held)
+    page.wait_for_function(
+        "(v) => new URLSearchParams(location.search).get('lambda_m') !== null && "
+        "Math.abs(Number(new URLSearchParams(location.search).get('lambda_m')) - v) < 1e-9",
+        arg=value,
+    )
+    assert page.console_errors == []
