@@ -15,7 +15,8 @@ benchmarks/results/browser_profile_<target>_<case>_<backend>.json.
 Cases: ``lambda`` (lambda_M typed at N = 17), ``chi`` (chi_BM typed 0 -> 0.004),
 ``segments`` (N typed 17 -> 21), ``split1000`` (N typed 1000 at lambda_M = 1.15: a split
 run), ``play`` (5 s of the animation at N = 17), ``drag`` (lambda_M dragged to 1.22 in 0.3 s,
-as benchmarks/browser.py drags it; also lists the main thread's tasks over 3 ms).
+as benchmarks/browser.py drags it; also lists the main thread's tasks over 3 ms),
+``chidrag`` (chi_BM dragged to 0.0012 the same way).
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ from typing import Any
 import _common
 import browser as bench
 
-CASES = ("lambda", "chi", "segments", "split1000", "play", "drag")
+CASES = ("lambda", "chi", "segments", "split1000", "play", "drag", "chidrag")
 
 
 def _origin(url: str) -> str:
@@ -117,13 +118,14 @@ async def profile_case(target: bench.Target, args: argparse.Namespace) -> dict[s
                     await asyncio.sleep(5.0)
                     await page.page.locator(f"{player}.pause").first.click()
                     result: dict[str, Any] = {"seconds": 5.0}
-                elif args.case == "drag":
+                elif args.case in ("drag", "chidrag"):
+                    control, value = {"drag": ("lambda_m", 1.22)}.get(args.case, ("chi_bm", 0.0012))
                     result = await bench.measure(
                         page,
-                        lambda: page.drag_to("lambda_m", 1.22, 0.3),
+                        lambda: page.drag_to(control, value, 0.3),
                         kind="pointerup",
                         quiet_ms=args.quiet,
-                        condition=bench._near("lambda_m"),
+                        condition=bench._near(control),
                     )
                 else:
                     control, value = {

@@ -1,4 +1,4 @@
-"""Contained fixes for three costs that BokehJS 3.9 pays in the browser on every plot paint.
+"""Contained fixes for four costs that BokehJS 3.9 pays in the browser on a plot's updates.
 
 1. **Position stylesheets rewritten.** Every renderer of a plot (each glyph renderer,
    axis, grid, title, legend) has a small ``<style>`` of its own that places its
@@ -32,13 +32,24 @@
    of the animation. The fix rebuilds a bar only when what it draws from changed: the
    mapper's metrics (low, high, binning), its palette, the bar's display_low and
    display_high.
+4. **A legend rebuilt for new data.** A legend listens to every model its items reach
+   (``on_transitive_change(items, recursive)``: the items' renderers, their glyphs, their
+   data sources), and answers any change by building its entries anew
+   (``LegendView._render_items``: a canvas and three elements per entry, laid out again).
+   A new column of a curve's data is such a change: 9 rebuilds in each chi_BM answer
+   (the force-length's and the spectrum's legends), 2 in each lambda_M answer. What an
+   entry shows that can change without a new label or item is its ``bk-hidden`` and
+   ``bk-inactive`` state and its glyph, which the legend draws at every paint; the fix
+   sets those two states in place when the entries, their items and labels are the ones
+   in the legend already, and rebuilds otherwise.
 
 All are installed in the page when its document is ready (:func:`install`), only on the
 BokehJS versions they were checked on (:data:`CHECKED`, read in the browser from
 ``Bokeh.version``), and not at all with ``MUSCLE_DASHBOARD_BOKEH_FIXES=0`` (as
 :mod:`.bokeh_fixes`). They reach BokehJS through ``Bokeh.require`` ("core/dom",
-"core/visuals/visual", "models/annotations/color_bar"), which is not a public API: hence
-the version gate. The upstream report: docs/upstream-bokehjs-position-stylesheets.md.
+"core/visuals/visual", "models/annotations/color_bar", "models/annotations/legend"),
+which is not a public API: hence the version gate. The upstream report:
+docs/upstream-bokehjs-position-stylesheets.md.
 """
 
 from __future__ import annotations
@@ -52,14 +63,15 @@ __all__ = ["CHECKED", "SAME_TEXT", "install"]
 
 #: BokehJS versions the fixes were checked on (their InlineStyleSheet._update is one line,
 #: VisualProperties._get_css_value two, ColorBarView._metrics_changed reads only the
-#: metrics, the palette and display_low/high)
+#: metrics, the palette and display_low/high, LegendView._render_items derives only the
+#: hidden and inactive states from an entry's item)
 CHECKED = ("3.9.2",)
 
 #: the page's script; ``checked``: CHECKED. Sets window.__muscle_same_css,
-#: window.__muscle_no_css_visuals and window.__muscle_same_bar to whether the fixes are in
-#: use (the tests read them); the original _get_css_value is kept as
-#: VisualProperties.prototype.__muscle_css_value, _metrics_changed as
-#: ColorBarView.prototype.__muscle_metrics_changed.
+#: window.__muscle_no_css_visuals, window.__muscle_same_bar and window.__muscle_same_legend
+#: to whether the fixes are in use (the tests read them); the originals are kept as
+#: VisualProperties.prototype.__muscle_css_value, ColorBarView.prototype.
+#: __muscle_metrics_changed and LegendView.prototype.__muscle_render_items.
 SAME_TEXT = """
 const Sheet = checked.includes(Bokeh.version) ? Bokeh.require("core/dom").InlineStyleSheet : null;
 if (Sheet != null && !Sheet.prototype.__muscle_same_text) {
@@ -95,6 +107,23 @@ if (Bar != null && !Bar.prototype.__muscle_metrics_changed) {
   };
 }
 window.__muscle_same_bar = Bar != null;
+const Legend = checked.includes(Bokeh.version)
+  ? Bokeh.require("models/annotations/legend").LegendView : null;
+if (Legend != null && !Legend.prototype.__muscle_render_items) {
+  const hidden = Bokeh.require("styles/legend.css").hidden;
+  Legend.prototype.__muscle_render_items = Legend.prototype._render_items;
+  Legend.prototype._render_items = function () {
+    const entries = this.entries;
+    const built = entries != null && entries.length > 0 && !this._should_rerender_items
+      && entries.every((e) => e.el.parentNode === this.grid_el);
+    if (!built) return this.__muscle_render_items();
+    for (const entry of entries) {
+      entry.el.classList.toggle(hidden, !entry.item.visible);
+      this._toggle_inactive(entry);
+    }
+  };
+}
+window.__muscle_same_legend = Legend != null;
 """
 
 

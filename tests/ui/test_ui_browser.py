@@ -555,3 +555,66 @@ def test_a_dragged_slider_writes_the_address_at_its_release(page, server):
         arg=value,
     )
     assert page.console_errors == []
+
+
+# The legends' views of the displayed plots, by plot title (first 12 characters).
+_LEGENDS = (
+    _VIEWS
+    + """
+  const legends = {};
+  for (const v of all) {
+    if (!(v.model && v.frame && v.renderer_views && v.is_displayed)) continue;
+    for (const r of v.renderer_views.values())
+      if (r.model.type === "Legend" && r.entries)
+        legends[String(v.model.title?.text ?? v.model.id).slice(0, 12)] = r;
+  }
+"""
+)
+
+
+def test_an_answer_keeps_the_legends_entries_and_a_hidden_curve_stays_hidden(page, server):
+    # a legend listens to its items' data sources, and BokehJS built its entries anew
+    # (a canvas and three elements each) at every new column: 9 times per chi_BM answer
+    open_page(page, server)
+    wait_verdict(page, "splits")
+    page.wait_for_function("() => window.__muscle_same_legend === true")
+    marked = page.evaluate(
+        "() => {"
+        + _LEGENDS
+        + """
+  const fl = Object.entries(legends).find(([t]) => t.startsWith("Force-length"))[1];
+  fl.entries[0].el.dispatchEvent(new Event("pointerdown"));  // click: hide that curve
+  for (const r of Object.values(legends)) for (const e of r.entries) e.el.__kept = true;
+  return {n: Object.keys(legends).length, hidden: fl.entries[0].item.renderers[0].visible};
+}"""
+    )
+    assert marked == {"n": 2, "hidden": False}, marked
+    type_into(page, "chi_bm", "0.0015")  # the paper's stabilising fraction
+    wait_verdict(page, "stable")
+    page.wait_for_timeout(500)
+    after = page.evaluate(
+        "() => {"
+        + _LEGENDS
+        + """
+  const fl = Object.entries(legends).find(([t]) => t.startsWith("Force-length"))[1];
+  const first = fl.entries[0];
+  return {kept: Object.values(legends).every((r) => r.entries.every((e) => e.el.__kept)),
+          visible: first.item.renderers[0].visible,
+          inactive: first.el.classList.contains("bk-inactive"),
+          others: fl.entries.slice(1).some((e) => e.el.classList.contains("bk-inactive"))};
+}"""
+    )
+    assert after == {"kept": True, "visible": False, "inactive": True, "others": False}, after
+    # a new label is a new entry: that legend is built anew, with its text
+    relabelled = page.evaluate(
+        "async () => {"
+        + _LEGENDS
+        + """
+  const fl = Object.entries(legends).find(([t]) => t.startsWith("Force-length"))[1];
+  fl.model.items[1].label = {value: "relabelled"};
+  await new Promise((r) => requestAnimationFrame(() => setTimeout(r, 50)));
+  return [fl.entries[1].el.__kept ?? false, fl.entries[1].label_el.textContent];
+}"""
+    )
+    assert relabelled == [False, "relabelled"], relabelled
+    assert page.console_errors == []
