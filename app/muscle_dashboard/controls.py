@@ -206,7 +206,12 @@ class SliderControl(_Control):
         return round(raw) if self.integer else round(float(raw), 10)
 
     def _released(self, _attr: str, _old: Any, _new: Any) -> None:
-        if not self.dragging:
+        if self.pending is not None:
+            # let go while an older position's answer is in work: that answer is stale
+            # for good, and showing it would hold up the release's (the page is busy
+            # enough in a drag); the newest position supersedes it now
+            self.flush()
+        elif not self.dragging:
             self.released()
 
     def _show(self, value: Any) -> None:

@@ -133,3 +133,23 @@ def test_a_release_while_its_answer_is_in_work_leaves_the_address_to_that_answer
     assert len(searches) == 2
     pool.finish(2)
     assert len(searches) == 3 and "lambda_m=1.2" in searches[-1]
+
+
+def test_the_release_supersedes_an_answer_in_work_for_an_older_position(document):
+    """Let go while the answer to an older position is in work: that answer is stale for
+    good, so the newest position is requested at once (the older run stops early) and
+    only its answer is shown."""
+    pool = ManualExecutor()
+    dash = _served_like(document, pool)
+    lam = dash.controls.lambda_m
+    lam.slider.value = 1.45  # in work
+    lam.slider.value = 0.85  # waits
+    assert len(pool.jobs) == 1 and lam.pending == 0.85
+    _release(lam.slider)
+    assert lam.pending is None and dash.chain.lambda_m == 0.85  # requested
+    assert pool.jobs[0][-1][-1].is_set()  # the older run is asked to stop
+    pool.finish(0)  # its answer: not shown; the newest position's run starts
+    assert dash.scheduler.superseded == 1 and dash.current.snapshot.lambda_m != 1.45
+    assert len(pool.jobs) == 2
+    pool.finish(1)
+    assert dash.current.snapshot.lambda_m == 0.85 and lam.slider.value == 0.85
