@@ -95,7 +95,10 @@ def _empty_traces(kind: str, column: str, title: str) -> PlotData:
 
 def _empty_trajectories() -> PlotData:
     layers = {name: {"t": np.zeros(0), "stretch": np.zeros(0)} for name in TRAJECTORY_LAYERS}
-    return PlotData("protocol_trajectories", layers, "Computing…", (0.0, 1.0), (0.9, 1.3))
+    # two lines, as the run's title (protocol_trajectory_data): BokehJS keeps the room of
+    # the title it first laid out, and cut the first line of a longer one
+    title = "Computing…\n(dashed: λ_M)"
+    return PlotData("protocol_trajectories", layers, title, (0.0, 1.0), (0.9, 1.3))
 
 
 # ---- the measures, as HTML -------------------------------------------------------------

@@ -146,6 +146,44 @@ TITLE_OVERFLOW = """() => {
   for (const r of Object.values(Bokeh.index)) walk(r);
   return out;
 }"""
+#: every plot title on screen that needs more height than its plot keeps above the frame
+#: (its lines at the title's font size): the text, the height needed and the room (px)
+TITLE_CLIPPED = """() => {
+  const px = (s) => (String(s).endsWith('pt') ? parseFloat(s) * 4 / 3 : parseFloat(s));
+  const out = [];
+  const walk = (v) => {
+    const m = v.model;
+    if (m && m.type === 'Plot' && m.title && v.el.getBoundingClientRect().width > 0) {
+      const need = String(m.title.text).split('\\n').length * px(m.title.text_font_size);
+      if (need > v.frame.bbox.top) out.push([String(m.title.text), need, v.frame.bbox.top]);
+    }
+    for (const c of (v.child_views ?? [])) walk(c);
+  };
+  for (const r of Object.values(Bokeh.index)) walk(r);
+  return out;
+}"""
+#: every legend on screen that starts left of its plot or ends right of it: its labels
+#: and by how much (px)
+LEGEND_OUTSIDE = """() => {
+  const out = [];
+  const walk = (v) => {
+    const m = v.model;
+    const box = m && m.type === 'Plot' ? v.el.getBoundingClientRect() : null;
+    if (box && box.width > 0) {
+      for (const r of v.renderer_views.values()) {
+        if (r.model.type !== 'Legend' || !r.is_displayed) continue;
+        const b = r.el.getBoundingClientRect();
+        if (b.width === 0) continue;
+        const left = box.left - b.left, right = b.right - box.right;
+        if (left > 0.5 || right > 0.5)
+          out.push([r.entries.map((e) => e.label).join(', '), left, right]);
+      }
+    }
+    for (const c of (v.child_views ?? [])) walk(c);
+  };
+  for (const r of Object.values(Bokeh.index)) walk(r);
+  return out;
+}"""
 #: the titles of the plots on screen
 PLOT_TITLES = """() => {
   const out = [];
@@ -468,6 +506,12 @@ def test_no_plot_title_is_cut_off_at_1366(browser, server):
         titles = page.evaluate(PLOT_TITLES)
         assert len(titles) >= 4 and any("Titin" in t for t in titles), titles
         assert page.evaluate(TITLE_OVERFLOW) == []
+        # the stretches' title gained its second line after the plot was laid out (the
+        # placeholder's had one): BokehJS kept one line's room and cut the first line
+        assert page.evaluate(TITLE_CLIPPED) == []
+        # the titin map's two-column legend, centred under a 168-px frame, began 45 px
+        # left of the plot, in the next column
+        assert page.evaluate(LEGEND_OUTSIDE) == []
         # the titin map's frame: 130 px when its colour bar had the live chain's 140-px
         # border; the bar sized to its labels leaves it 168 px
         frame = page.evaluate(TITIN_FRAME_WIDTH)

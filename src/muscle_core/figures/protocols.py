@@ -99,8 +99,10 @@ def titin_map_spec(xlabel: str = "λ_M: whole-muscle stretch") -> FigureSpec:
         ),
         x=Axis(xlabel),
         y=Axis("titin stiffness k_T (F0 per unit stretch)"),
+        # one column: two, centred under the dashboard's 168-px frame at 1366 x 768,
+        # reached 45 px past the plot's left edge
         legend="bottom",
-        legend_cols=2,
+        legend_cols=1,
         colorbar=ColorBar(RDBU_R, "asinh(growth rate / 0.05 1/s)"),
         height=420,
         inches=MAP_INCHES,
