@@ -499,7 +499,13 @@ def test_no_plot_title_is_cut_off_at_1366(browser, server):
     # 220 px: the titin map's); a title is left-aligned on its frame and does not wrap
     context, page = open_at(browser, server, LAPTOP)
     try:
-        assert page.evaluate(TITLE_OVERFLOW) == []
+        for snippet in (TITLE_OVERFLOW, TITLE_CLIPPED, LEGEND_OUTSIDE):
+            assert page.evaluate(snippet) == [], snippet[:60]
+        page.get_by_text("Stability map and trajectories").first.click()
+        page.wait_for_function(f"() => ({PLOT_TITLES})().length >= 2")  # built when opened
+        page.wait_for_timeout(1000)  # the layout settles
+        for snippet in (TITLE_OVERFLOW, TITLE_CLIPPED, LEGEND_OUTSIDE):
+            assert page.evaluate(snippet) == [], snippet[:60]
         page.get_by_text("Protocols").first.click()
         page.wait_for_function(f"() => ({PLOT_TITLES})().some((t) => t.includes('Titin'))")
         page.wait_for_timeout(1000)  # the layout settles
