@@ -16,7 +16,10 @@ A control builds its Bokeh models only when it is first shown (``models()``).
 While an answer is in work, a dragged slider's moves are coalesced: the newest position
 waits and is applied when that answer is shown (:meth:`ModelControls.flush`), so the
 plots follow the hand at the server's pace instead of every move cancelling the run
-before it (a drag sends some 60 moves a second).
+before it (a drag sends some 60 moves a second). The release (BokehJS sends
+``value_throttled`` then, and only then) applies the newest position at once, superseding
+an answer in work for an older one, and the dashboard writes the address then, not
+during the drag.
 Served, the other widget of a moved control (the box of a slider, the slider of a box)
 and the controls a preset or a map click moves show the new value with its answer
 (``later``, :meth:`ModelControls.refresh_stale`): the echo goes to the browser in the
