@@ -167,6 +167,8 @@ class SliderControl(_Control):
         self._hand: Any = None
         #: the hand let go of the slider (ModelControls)
         self.released: Callable[[], None] = lambda: None
+        #: positions the hand set since it last let go
+        self._moves = 0
 
     def _build(self) -> Any:
         v = self.value
@@ -198,17 +200,17 @@ class SliderControl(_Control):
 
     @property
     def dragging(self) -> bool:
-        """Is the hand still on the slider? BokehJS sends ``value_throttled`` only at the
-        release, so a hand's position beyond it is a drag's."""
-        if self._hand is None or self._root is None:
-            return False
-        released = self.slider.value_throttled
-        return released is None or self._rounded(released) != self._hand
+        """Has the hand moved the handle more than once without letting go? BokehJS sends
+        ``value_throttled`` only at a release. A click on the track (or a key) sends one
+        position and its release in one message: not a drag, so its answer, which may be
+        shown before the release is read, writes the address in the same message."""
+        return self._moves > 1
 
     def _rounded(self, raw: Any) -> Any:
         return round(raw) if self.integer else round(float(raw), 10)
 
     def _released(self, _attr: str, _old: Any, _new: Any) -> None:
+        self._moves = 0
         if self.pending is not None:
             # let go while an older position's answer is in work: that answer is stale
             # for good, and showing it would hold up the release's (the page is busy
@@ -238,6 +240,7 @@ class SliderControl(_Control):
     def _slid(self, _attr: str, _old: Any, new: Any) -> None:
         if not self._syncing and new != self.value:
             value = self._rounded(new)
+            self._moves += 1
             if self.busy():  # a drag: the newest position waits for the answer in work
                 self.pending = value
                 return

@@ -126,13 +126,38 @@ def test_a_release_while_its_answer_is_in_work_leaves_the_address_to_that_answer
     assert len(searches) == 1  # nothing written before the answer
     pool.finish(0)
     assert len(searches) == 2 and "lambda_m=1.3" in searches[-1]
-    lam.slider.value = 1.25
-    pool.finish(1)  # a drag's answer, the hand still down
-    lam.slider.value = 1.2  # the hand moves on, and lets go while 1.2 is in work
+    lam.slider.value = 1.25  # a drag: in work
+    lam.slider.value = 1.22  # waits
+    pool.finish(1)  # shown; 1.22 starts
+    lam.slider.value = 1.21  # the hand moves on while 1.22 is in work
+    pool.finish(2)  # a drag's answer, the hand still down; 1.21 starts
+    assert dash.current.snapshot.lambda_m == 1.22 and len(searches) == 2
+    pool.finish(3)
+    assert dash.current.snapshot.lambda_m == 1.21 and len(searches) == 2
+    lam.slider.value = 1.2  # and lets go while 1.2 is in work
     _release(lam.slider)
     assert len(searches) == 2
-    pool.finish(2)
+    pool.finish(4)
     assert len(searches) == 3 and "lambda_m=1.2" in searches[-1]
+
+
+def test_a_click_on_the_track_with_a_cached_answer_is_one_message(document):
+    """Moved and released in one message, answered from the cache at once: the answer
+    writes the address (a second message for the release cost the server 3 ms)."""
+    pool = ManualExecutor()
+    dash = _served_like(document, pool)
+    searches = _watched_address(dash)
+    lam = dash.controls.lambda_m
+    lam.slider.value = 1.3
+    pool.finish(0)
+    lam.slider.value = 1.15  # back to the first answer's setting
+    pool.finish(1)
+    dash.scheduler.executor = None  # answered at once, as from the process's caches
+    lam.slider.value = 1.3  # a click on the track...
+    assert "lambda_m=1.3" in searches[-1]  # ...whose answer wrote the address
+    n = len(searches)
+    _release(lam.slider)  # ...and its release, read after: nothing more to write
+    assert len(searches) == n
 
 
 def test_the_release_supersedes_an_answer_in_work_for_an_older_position(document):

@@ -529,24 +529,28 @@ def test_the_animation_does_not_rebuild_the_chains_colour_bar(page, server):
 
 def test_a_dragged_slider_writes_the_address_at_its_release(page, server):
     # a new address is a pushState (and a style recalculation) on the page's busiest
-    # moments: not while the hand is down, though the answers follow it
+    # moments: once the hand has moved the handle twice, not before it lets go, though
+    # the answers follow it (a single move may be a click on the track: its answer
+    # writes the address)
     open_page(page, server)
     wait_verdict(page, "splits")
     page.wait_for_timeout(1000)
-    before = page.evaluate("() => location.search")
     box = page.locator(".ctl-lambda_m input.bk-input").first
-    shown = box.input_value()
     knob = page.locator(".slider-lambda_m .noUi-handle").first.bounding_box()
     x, y = knob["x"] + knob["width"] / 2, knob["y"] + knob["height"] / 2
     page.mouse.move(x, y)
     page.mouse.down()
-    page.mouse.move(x - 80, y, steps=6)
-    # the answer to the new position is shown (the box shows it) with the hand still down
-    expect(box).not_to_have_value(shown)
-    page.wait_for_timeout(1000)
+    for dx in (40, 80, 120):
+        shown = box.input_value()
+        page.mouse.move(x - dx, y, steps=3)
+        # the answer to the new position is shown (the box shows it), the hand still down
+        expect(box).not_to_have_value(shown)
+        page.wait_for_timeout(500)
+        if dx == 40:
+            address = page.evaluate("() => location.search")
     held = box.input_value()
-    assert held != shown
-    assert page.evaluate("() => location.search") == before
+    assert page.evaluate("() => location.search") == address  # not followed since
+    assert f"lambda_m={held}" not in address
     page.mouse.up()
     value = float(held)
     page.wait_for_function(
