@@ -95,6 +95,7 @@ if (Bar != null && !Bar.prototype.__muscle_metrics_changed) {
   Bar.prototype.__muscle_metrics_changed = Bar.prototype._metrics_changed;
   Bar.prototype._metrics_changed = function () {
     const {metrics, palette} = this.color_mapper;
+    if (metrics == null) return this.__muscle_metrics_changed();  // not a continuous mapper
     const {display_low, display_high} = this.model;
     const key = [metrics.min, metrics.max, metrics.binning == null ? null
                  : Array.from(metrics.binning).join(), display_low, display_high];
