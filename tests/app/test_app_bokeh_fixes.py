@@ -163,6 +163,8 @@ def test_the_browser_fix_is_added_to_the_page_unless_switched_off(monkeypatch):
     assert callback["name"] == CustomJS.__name__
     assert "InlineStyleSheet" in callback["attributes"]["code"]
     assert "_get_css_value" in callback["attributes"]["code"]  # the second fix
+    assert "_metrics_changed" in callback["attributes"]["code"]  # the colour bar's
+    assert "_render_items" in callback["attributes"]["code"]  # the legend's
     # the browser applies it only to the BokehJS it was checked on: this Bokeh's
     assert callback["attributes"]["args"]["entries"] == [("checked", list(bokehjs_fixes.CHECKED))]
     assert bokeh.__version__ in bokehjs_fixes.CHECKED
