@@ -390,6 +390,10 @@ def _walk_models(obj: Any, out: dict[str, dict[str, Any]]) -> None:
             _walk_models(v, out)
 
 
+#: the attribute a Bokeh slider sets when the hand lets go (BokehJS: ``value_throttled``)
+RELEASE = ("value_throttled",)
+
+
 @dataclass
 class Slider:
     id: str
@@ -597,10 +601,16 @@ class BokehSession:
         while not self._events.empty():
             self._events.get_nowait()
 
-    async def change(self, model_id: str, attr: str, value: Any) -> tuple[float, str]:
+    async def change(
+        self, model_id: str, attr: str, value: Any, also: tuple[str, ...] = ()
+    ) -> tuple[float, str]:
+        """Send one PATCH-DOC setting ``attr`` (and each of ``also``) to ``value``."""
         fut: asyncio.Future[float] = asyncio.get_running_loop().create_future()
-        event = {"kind": "ModelChanged", "model": {"id": model_id}, "attr": attr, "new": value}
-        msgid, frames = self._frames("PATCH-DOC", {"events": [event]})
+        events = [
+            {"kind": "ModelChanged", "model": {"id": model_id}, "attr": a, "new": value}
+            for a in (attr, *also)
+        ]
+        msgid, frames = self._frames("PATCH-DOC", {"events": events})
         self._acks[msgid] = fut
         sent = time.perf_counter()
         for frame in frames:
@@ -608,7 +618,13 @@ class BokehSession:
         return sent, msgid
 
     async def set_and_wait(
-        self, model_id: str, attr: str, value: Any, settle: float = 0.25, timeout: float = 30.0
+        self,
+        model_id: str,
+        attr: str,
+        value: Any,
+        settle: float = 0.25,
+        timeout: float = 30.0,
+        also: tuple[str, ...] = (),
     ) -> Answer:
         """Change one attribute and wait for the answer.
 
@@ -626,7 +642,7 @@ class BokehSession:
         self.drain()
         if self.trace is not None:
             self.trace.clear()
-        sent, msgid = await self.change(model_id, attr, value)
+        sent, msgid = await self.change(model_id, attr, value, also)
         fut = self._acks[msgid]
         deadline = sent + timeout
         by_model = bool(self.answer_ids)

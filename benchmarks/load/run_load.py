@@ -49,7 +49,15 @@ from typing import Any
 
 import numpy as np
 import psutil
-from harness import REPO, BokehSession, LabServer, ProtocolFailure, percentile, slider_value
+from harness import (
+    RELEASE,
+    REPO,
+    BokehSession,
+    LabServer,
+    ProtocolFailure,
+    percentile,
+    slider_value,
+)
 
 RESULTS = REPO / "benchmarks" / "results"
 MB = 1024 * 1024
@@ -131,7 +139,11 @@ async def _one_update(
         raise ProtocolFailure("the document has no slider to move")
     slider = session.sliders[int(rng.integers(0, len(session.sliders)))]
     value = slider_value(slider, rng)
-    answer = await session.set_and_wait(slider.id, "value", value, settle=settle, timeout=timeout)
+    # the position and its release in one message, as a browser sends a click on the
+    # track: an app may take a move without its release for part of a drag
+    answer = await session.set_and_wait(
+        slider.id, "value", value, settle=settle, timeout=timeout, also=RELEASE
+    )
     slider.value = value
     return slider.title, value, answer
 
@@ -437,7 +449,7 @@ async def _disconnect(server, clients, cleanup_timeout, seed):
         else:
             value = slider.end - k * slider.step
         s.drain()
-        sent, _ = await s.change(slider.id, "value", value)
+        sent, _ = await s.change(slider.id, "value", value, RELEASE)
         busy, answered = await s.wait_busy(timeout=30)
         s.abort()
         dropped.append(
