@@ -128,10 +128,12 @@ Cancel = threading.Event | Callable[[], bool]
 
 def _run(chain: Chain, cancel: Cancel | None) -> SimulationResult:
     """One dashboard run: within the server's budget, stopped early once ``cancel`` is set.
-    By the faster solver for its size ("auto": the compiled Rodas3 for a class's N = 17,
-    CVODE for large chains), at the library's default tolerance."""
+    The inertial chain by the faster solver for its size ("auto": the compiled Rodas3 for
+    a class's N = 17, CVODE for large chains), the overdamped one by its only method
+    (rk45); at the library's default tolerance."""
+    method = "auto" if chain.model == "inertial" else None
     return simulate(
-        chain, method="auto", wall_time=BUDGET.seconds, max_steps=BUDGET.steps, cancel=cancel
+        chain, method=method, wall_time=BUDGET.seconds, max_steps=BUDGET.steps, cancel=cancel
     )
 
 

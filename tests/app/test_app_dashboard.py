@@ -114,6 +114,20 @@ def test_segments_change_resizes_chain_and_spectrum(dashboard):
     assert len(quad["left"]) == 40
 
 
+def test_the_overdamped_model_shows_its_own_run(dashboard):
+    # the overdamped chain has one method (rk45): the dashboard's choice for the
+    # inertial chain ("auto") must not be asked of it
+    dashboard.chain.param.update(model="overdamped", lambda_m=1.15)
+    assert dashboard.current.error is None, dashboard.current.error
+    assert "Could not compute" not in (dashboard.messages.object or "")
+    run = simulate(Chain(Muscle(), lambda_m=1.15, segments=17, model="overdamped"))
+    quad = _columns(_figure(dashboard.chain_view), "left", "right")[0]
+    widths = np.asarray(quad["right"]) - np.asarray(quad["left"])
+    frame = dashboard.chain_view.player.value
+    np.testing.assert_allclose(widths, run.stretch[frame] * 0.3 / 17, rtol=1e-9)
+    assert dashboard.current.result.n_steps == run.n_steps
+
+
 def test_player_moves_chain_marker_and_readout(dashboard):
     dashboard.chain.lambda_m = 1.15
     result = dashboard.current.result
