@@ -1,5 +1,7 @@
 """Curve families against published values, sympy and finite differences."""
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -89,6 +91,16 @@ def test_force_velocity_inverse(name):
     fv = FAMILIES[name].velocity
     e = np.linspace(fv.e_min + 1e-3, min(fv.e_max, 0.7) - 1e-3, 301)
     np.testing.assert_allclose(fv.inverse(fv(e)), e, atol=1e-9)
+
+
+@pytest.mark.parametrize("name", list(FAMILIES))
+def test_force_velocity_inverse_beyond_the_curve_is_its_end_without_overflow(name):
+    fv = FAMILIES[name].velocity
+    lo, hi = sorted([fv.e_min, fv.e_max], key=lambda e: float(fv(e)))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # an overflow inside would raise here
+        e = fv.inverse(np.array([-1e300, -1e6, 1e6, 1e300]))
+    np.testing.assert_allclose(e, [lo, lo, hi, hi], rtol=0, atol=1e-12)
 
 
 def test_piecewise_polynomial_against_numpy_polyval():

@@ -404,7 +404,11 @@ class DeGroote2016ForceVelocity(ForceVelocityCurve):
 
     def inverse(self, y: ArrayLike) -> Array:
         y = np.asarray(y, dtype=float)
-        e = (np.sinh((y - self.d4) / self.d1) - self.d3) / self.d2
+        # a force beyond the curve's values at e_min and e_max gives that end; clipped
+        # first, as sinh of it overflows (a force far outside, e.g. the overdamped
+        # chain's F / a as the activation a goes to 0)
+        lo, hi = np.sort(self(np.array([self.e_min, self.e_max])))
+        e = (np.sinh((np.clip(y, lo, hi) - self.d4) / self.d1) - self.d3) / self.d2
         return np.clip(e, self.e_min, self.e_max)
 
 
