@@ -128,6 +128,20 @@ def test_the_overdamped_model_shows_its_own_run(dashboard):
     assert dashboard.current.result.n_steps == run.n_steps
 
 
+@pytest.mark.parametrize("model", ["inertial", "overdamped"])
+@pytest.mark.parametrize("curves", ["sfu", "degroote2016", "thelen2003"])
+def test_every_choice_of_model_and_curves_is_computed(dashboard, model, curves):
+    # each choice the page offers runs (no "Could not compute"): the kind of gap the
+    # overdamped model fell into, for every pair of the two choice controls
+    with dashboard.hold():
+        dashboard.muscle.curves = curves
+        dashboard.chain.model = model
+    out = dashboard.current
+    assert out.error is None and out.result is not None, out.error
+    assert dict(out.snapshot.chain)["model"] == model
+    assert out.result.status == 0, out.result.message
+
+
 def test_player_moves_chain_marker_and_readout(dashboard):
     dashboard.chain.lambda_m = 1.15
     result = dashboard.current.result
