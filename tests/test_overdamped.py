@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from muscle_core import Chain, Muscle, simulate
+from muscle_core.stability import Verdict, verdict
 
 
 @pytest.mark.parametrize("lambda_m", [0.85, 1.15])
@@ -61,3 +62,5 @@ def test_inertia_matters_when_re_is_large():
 def test_overdamped_refuses_a_passive_muscle():
     r = simulate(Chain(Muscle(activation=0.0), model="overdamped"))
     assert not r.success and "activation" in r.message
+    # a run that never started says so: not "grows" from its one frame
+    assert verdict(r) == Verdict(False, False, None, "failed")

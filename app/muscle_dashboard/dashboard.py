@@ -569,6 +569,8 @@ class Dashboard:
                 self._write_url()
             if out.stopped:
                 self.show_messages([STOPPED], heading="Run stopped:")
+            elif out.verdict is not None and out.verdict.state == "failed":
+                self.show_messages([out.result.message], heading="Run failed:")
         finally:
             if not self.scheduler.busy:
                 self.spinner.visible = False

@@ -84,13 +84,16 @@ def why(out: Outcome, word: str) -> str | None:
 
 
 def headline(out: Outcome) -> str:
-    """'splits', 'stable', 'undecided' (the run neither split nor settled by t_end) or
-    'stopped' (it used up the server's budget before t_end)."""
+    """'splits', 'stable', 'undecided' (the run neither split nor settled by t_end),
+    'stopped' (it used up the server's budget before t_end) or 'failed' (the solver
+    could not go on, or start: the status says why)."""
     v = out.verdict
     if v is None:
         return "n/a"
     if out.stopped:
         return "stopped"
+    if v.state == "failed":
+        return "failed"
     if v.split:
         return "splits"
     return "stable" if v.stable else "undecided"
@@ -109,6 +112,9 @@ def status_html(out: Outcome, *, server_ms: float | None = None) -> str:
     linear = rep.word
     if word == "stopped":
         detail = f"{STOPPED} (t = {_num(float(res.t[-1]), 's')} of {_num(chain.t_end, 's')} done)"
+    elif word == "failed":
+        done = f"t = {_num(float(res.t[-1]), 's')} of {_num(chain.t_end, 's')} done"
+        detail = f"the solver could not go on ({done}): {html.escape(res.message)}"
     elif word == "splits":
         detail = f"two groups form; the spread grew 10-fold by t = {_num(v.time_to_split, 's')}"
     elif word == "stable":

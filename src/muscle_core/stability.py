@@ -37,6 +37,7 @@ from .chain import Chain, chain_gain
 from .measurement import FLOOR_FACTOR, GrowthFit, growth_fit
 from .muscle import HillForce
 from .results import SimulationResult
+from .runcontrol import Status
 
 __all__ = [
     "KINKED_NOTE",
@@ -477,11 +478,13 @@ class Verdict:
 def verdict(result: SimulationResult) -> Verdict:
     """What a run shows, from the spread s(t) of its stretches and its strain rates.
 
-    A run whose spread is not finite everywhere (the solver failed or stopped early
-    with NaN frames) is neither stable nor split. See :class:`Verdict` for the states.
+    A run whose solver failed, or whose spread is not finite everywhere (NaN frames), is
+    neither stable nor split: "failed" (its frames up to the failure are still there).
+    A run the budget stopped is judged on the frames it reached. See :class:`Verdict`
+    for the states.
     """
     s = result.spread
-    if s.size == 0 or not np.all(np.isfinite(s)):
+    if result.status == Status.FAILED or s.size == 0 or not np.all(np.isfinite(s)):
         return Verdict(False, False, None, "failed")
     over = np.flatnonzero(s >= SPLIT_FACTOR * s[0])
     t_split = float(result.t[over[0]]) if over.size else None

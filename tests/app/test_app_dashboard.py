@@ -142,6 +142,19 @@ def test_every_choice_of_model_and_curves_is_computed(dashboard, model, curves):
     assert out.result.status == 0, out.result.message
 
 
+def test_a_run_the_solver_cannot_start_is_called_failed_and_says_why(dashboard):
+    # all base material (chi_BM = 1): no active force, which the overdamped balance needs
+    with dashboard.hold():
+        dashboard.muscle.chi_bm = 1.0
+        dashboard.chain.model = "overdamped"
+    assert dashboard.verdict == "failed"
+    assert dashboard.current.result.n_steps == 0
+    shown = dashboard.messages.object
+    assert shown.startswith("<b>Run failed:</b>") and "a*F_A(l) &gt; 0" in shown
+    assert 'data-verdict="failed"' in dashboard.status.object
+    assert "FAILED" in dashboard.status.object and "grows" not in dashboard.status.object
+
+
 def test_player_moves_chain_marker_and_readout(dashboard):
     dashboard.chain.lambda_m = 1.15
     result = dashboard.current.result
