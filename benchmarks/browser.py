@@ -267,6 +267,7 @@ class Page:
         self.backend = BACKEND
         self.blocked: list[str] = []
         self.failed: list[str] = []
+        self.release_sent: float | None = None  # page clock, set by drag_to
 
     async def open(self, query: str = "") -> float:
         """Navigate; returns the wall time (perf_counter) at which navigation started."""
@@ -383,7 +384,9 @@ class Page:
         The hand follows the wall clock: up to 60 moves a second, each to where the hand
         is by then (a busy page takes each move late; the next one then jumps ahead, as
         the browser coalesces a real mouse's moves). Returns the page-clock time of the
-        release as the hand made it: ``seconds`` after the press.
+        release as the hand made it: ``seconds`` after the press. ``release_sent``: when
+        the release was sent (page clock): after the last move, which Playwright sends
+        only once the page has taken the one before (at its next frame).
         """
         knob = self.page.locator(handle(control)).first
         await knob.scroll_into_view_if_needed()
@@ -398,6 +401,7 @@ class Page:
         x1 = base["x"] + (value - lo) / (hi - lo) * base["width"]
         mouse = self.page.mouse
         await mouse.move(x0, y)
+        origin = await self.js("() => performance.timeOrigin")
         pressed = await self.page_clock()
         await mouse.down()
         start = time.perf_counter()
@@ -405,6 +409,8 @@ class Page:
             await mouse.move(x0 + (x1 - x0) * elapsed / seconds, y)
             await asyncio.sleep(max(0.0, 1 / 60 - (time.perf_counter() - start - elapsed)))
         await mouse.move(x1, y)
+        # on the page's clock, without a round trip that would delay the release itself
+        self.release_sent = time.time() * 1e3 - origin
         await mouse.up()
         return pressed + seconds * 1e3
 
@@ -442,6 +448,7 @@ async def measure(
     before = await page.status()
     mark = await page.js("() => performance.now()")
     cpu0 = page.server.cpu_seconds()
+    page.release_sent = None
     t_user = await act()
     st = await page.settled(t_user, quiet_ms=quiet_ms, status_before=before, condition=condition)
     t_event = await page.js(f"() => __bx.lastInput({json.dumps(kind)})")
@@ -453,6 +460,8 @@ async def measure(
         "t_user": t_user,
         "latency_ms": None if st["last_paint"] is None else st["last_paint"] - t_user,
         "event_delay_ms": t_event - t_user,
+        # a drag's release, sent this late by the harness (the page saw it event_delay_ms late)
+        "release_sent_ms": None if page.release_sent is None else page.release_sent - t_user,
         "first_bytes_ms": None if st["first_in"] is None else st["first_in"] - t_user,
         "last_message_ms": None if st["last_in"] is None else st["last_in"] - t_user,
         "paints": st["n_paints"],

@@ -6,7 +6,8 @@ Here both servers run at once, each with a page in the same Chromium (same flags
 viewport as browser.py), and every input is made on one page and then on the other, the
 order alternating by round: lambda_M typed and dragged (0.3 s), chi_BM typed and dragged,
 at N = 17. For each input: the latency as browser.py measures it (``measure``), the
-page's event delay, and the page's own main-thread time (Chromium's
+page's event delay (for a drag, when its release reached the page; "release sent": when
+the harness sent it, after its last move was taken), and the page's own main-thread time (Chromium's
 ``Performance.getMetrics``: TaskDuration, ScriptDuration, RecalcStyleDuration,
 LayoutDuration, from before the input until it was processed; the quiet wait is inside
 it, the same for both). Medians per app and input, with the issue's bars.
@@ -105,6 +106,7 @@ def summarise(res: dict[str, Any]) -> list[list[Any]]:
             runs = inputs[name]
             lat = statistics.median(r["latency_ms"] for r in runs)
             delay = statistics.median(r["event_delay_ms"] for r in runs)
+            sent = [r["release_sent_ms"] for r in runs if r.get("release_sent_ms") is not None]
             main = {m: statistics.median(r["main_thread_ms"][m] for r in runs) for m in METRICS}
             met = "met" if lat <= BARS_MS[name] else "NOT met"
             rows.append(
@@ -114,6 +116,7 @@ def summarise(res: dict[str, Any]) -> list[list[Any]]:
                     f"{lat:.0f} ms",
                     f"<= {BARS_MS[name]:.0f} ms: {met}",
                     f"{delay:.0f} ms",
+                    f"{statistics.median(sent):.0f} ms" if sent else "-",
                     " / ".join(f"{main[m]:.0f}" for m in METRICS),
                     len(runs),
                 ]
@@ -152,7 +155,7 @@ def main(argv: list[str] | None = None) -> None:
         **res,
     }
     path = _common.write_json(args.out, results)
-    headers = ["input", "app", "latency", "bar (issue 8)", "event delay"]
+    headers = ["input", "app", "latency", "bar (issue 8)", "event delay", "release sent"]
     headers += ["main thread ms: task / script / style / layout", "runs"]
     print(_common.table(headers, summarise(results)))
     print(f"page errors: {res['page_errors']}")
