@@ -40,7 +40,6 @@ from .runner import (
     CHAIN_FIELDS,
     MAPS,
     MUSCLE_FIELDS,
-    STOPPED,
     Outcome,
     Snapshot,
     compute,
@@ -568,7 +567,7 @@ class Dashboard:
                 # recalculation it causes), and the release or its answer writes it
                 self._write_url()
             if out.stopped:
-                self.show_messages([STOPPED], heading="Run stopped:")
+                self.show_messages([out.stopped_text], heading="Run stopped:")
             elif out.verdict is not None and out.verdict.state == "failed":
                 self.show_messages([out.result.message], heading="Run failed:")
         finally:

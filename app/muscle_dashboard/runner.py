@@ -59,6 +59,7 @@ from muscle_core.validation import MODEL_PARAMETERS
 __all__ = [
     "BUDGET",
     "STOPPED",
+    "STOPPED_OVERDAMPED",
     "Outcome",
     "RunBudget",
     "Snapshot",
@@ -76,6 +77,10 @@ CHAIN_FIELDS = tuple(n for n, owner in MODEL_PARAMETERS.items() if owner is Chai
 
 #: what a student sees when a run used up its budget
 STOPPED = "stopped: this setting needs more than the server allows; use the CLI"
+#: ... and after it, for the overdamped model: far from the paper's muscle (elastic forces
+#: that dwarf the active one) its RK45 crawls, on the CLI too (README, the solvers), while
+#: the inertial chain may take such a setting in a fraction of a second
+STOPPED_OVERDAMPED = "the overdamped model is slow here on the CLI too; try the inertial model"
 
 
 @dataclass(frozen=True)
@@ -234,6 +239,13 @@ class Outcome:
     def stopped(self) -> bool:
         """The run used up its budget (it shows the frames it reached)."""
         return self.result is not None and self.result.status == Status.BUDGET
+
+    @property
+    def stopped_text(self) -> str:
+        """Why the run stopped, said to a student (:data:`STOPPED`, and for the overdamped
+        model :data:`STOPPED_OVERDAMPED`)."""
+        overdamped = self.result is not None and self.result.chain.model == "overdamped"
+        return f"{STOPPED}; {STOPPED_OVERDAMPED}" if overdamped else STOPPED
 
 
 #: what holds no arrays, checked first (most of what a PlotData holds: titles, limits)

@@ -16,7 +16,7 @@ import math
 from muscle_core.measurement import GrowthFit
 from muscle_core.stability import StabilityReport
 
-from .runner import STOPPED, Outcome
+from .runner import Outcome
 
 __all__ = ["COMPUTING", "headline", "kinked_bounds", "measured_text", "status_html", "why"]
 
@@ -111,7 +111,8 @@ def status_html(out: Outcome, *, server_ms: float | None = None) -> str:
     chain = res.chain
     linear = rep.word
     if word == "stopped":
-        detail = f"{STOPPED} (t = {_num(float(res.t[-1]), 's')} of {_num(chain.t_end, 's')} done)"
+        done = f"t = {_num(float(res.t[-1]), 's')} of {_num(chain.t_end, 's')} done"
+        detail = f"{out.stopped_text} ({done})"
     elif word == "failed":
         done = f"t = {_num(float(res.t[-1]), 's')} of {_num(chain.t_end, 's')} done"
         detail = f"the solver could not go on ({done}): {html.escape(res.message)}"

@@ -61,6 +61,21 @@ def test_a_run_beyond_the_budget_is_stopped_and_the_student_told(dashboard, monk
     assert STOPPED in dashboard.status.object
     assert dashboard.messages.visible and STOPPED in dashboard.messages.object
     assert "use the CLI" in dashboard.messages.object
+    assert "overdamped" not in dashboard.messages.object
+    runner.RUNS.clear()
+
+
+def test_an_overdamped_run_beyond_the_budget_points_to_the_inertial_model(dashboard, monkeypatch):
+    # far from the paper's muscle the overdamped chain crawls (RK45, its rates at F_V's
+    # ends), on the CLI too; the inertial chain took such a setting in 0.36 s (README)
+    monkeypatch.setattr(runner, "BUDGET", RunBudget(seconds=60.0, steps=40))
+    runner.RUNS.clear()
+    with dashboard.hold():
+        dashboard.muscle.param.update(kappa_ratio=10000, chi_bm=0.357, activation=0.657)
+        dashboard.chain.param.update(model="overdamped", segments=4, lambda_m=1.567)
+    assert dashboard.current.stopped
+    for shown in (dashboard.messages.object, dashboard.status.object):
+        assert STOPPED in shown and "try the inertial model" in shown
     runner.RUNS.clear()
 
 
