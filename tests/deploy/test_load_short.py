@@ -6,6 +6,7 @@ correctness: every update answered, sessions cleaned up, server healthy.
 """
 
 import asyncio
+import time
 
 import pytest
 import run_load
@@ -74,3 +75,68 @@ def test_client_dropping_mid_computation_leaves_the_server_healthy(probed_server
     assert r["new_session_answered"]
     assert r["cleaned_up"], r["sessions_after_cleanup"]
     assert r["server_log_tracebacks"] == 0, probed_server.log()[-3000:]
+
+
+def test_one_session_flooding_moves_does_not_hold_up_another(probed_server):
+    """An anonymous page sends position after position as fast as its socket goes (no
+    wait for any answer): the server takes them, another page's moves are still
+    answered, and /liveness answers throughout."""
+    from harness import RELEASE, BokehSession
+
+    async def run() -> dict:
+        victim, flood = (
+            BokehSession(probed_server.base_url, origin=probed_server.origin) for _ in range(2)
+        )
+        await victim.open(timeout=120)
+        await flood.open(timeout=120)
+
+        def slider(s, end):
+            return next(x for x in s.sliders if abs(x.end - end) < 1e-12)
+
+        lam, chi = slider(victim, 1.7), slider(flood, 0.01)  # lambda_M, chi_BM
+        stop = time.monotonic() + 6.0
+        acks, latencies, live = [], [], []
+
+        async def flooding():
+            k = 0
+            while time.monotonic() < stop:
+                k += 1
+                _, msgid = await flood.change(chi.id, "value", round(1e-5 * (k % 1000), 5))
+                acks.append(flood._acks[msgid])
+                if k % 50 == 0:
+                    await asyncio.sleep(0)  # let the others' reads in
+
+        async def moving():
+            k = 0
+            while time.monotonic() < stop:
+                k += 1
+                value = round(1.0 + 0.01 * (k % 30), 3)
+                a = await victim.set_and_wait(lam.id, "value", value, timeout=60, also=RELEASE)
+                latencies.append(a.latency if a.answered else None)
+                await asyncio.sleep(0.3)
+
+        async def probing():
+            while time.monotonic() < stop:
+                await asyncio.sleep(1.0)
+                t0 = time.monotonic()
+                code = await asyncio.to_thread(probed_server.liveness, "", 5.0)
+                live.append((code, time.monotonic() - t0))
+
+        await asyncio.gather(flooding(), moving(), probing())
+        after = await victim.set_and_wait(lam.id, "value", 1.4, timeout=60, also=RELEASE)
+        # every message of the flood acknowledged: none dropped, none left waiting
+        done = await asyncio.wait_for(asyncio.gather(*acks, return_exceptions=True), 120)
+        acked = sum(not isinstance(d, BaseException) for d in done)
+        for s in (victim, flood):
+            await s.close()
+        return {"sent": len(acks), "acked": acked, "latencies": latencies, "live": live,
+                "after": after}  # fmt: skip
+
+    r = asyncio.run(run())
+    assert r["sent"] > 1000, r["sent"]  # a flood, not a few moves
+    assert r["acked"] == r["sent"], (r["acked"], r["sent"])
+    assert r["latencies"] and None not in r["latencies"], r["latencies"]
+    assert max(r["latencies"]) < 2.0, r["latencies"]
+    assert r["live"] and all(code == 200 and s < 1.0 for code, s in r["live"]), r["live"]
+    assert r["after"].answered
+    assert probed_server.proc.poll() is None
