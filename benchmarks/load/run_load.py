@@ -333,12 +333,13 @@ async def _churn(server, sessions, wave, settle, cleanup_timeout, seed, warm_wav
     trajectory = [(0, round(rss_before / MB, 1))]
     done = 0
     failures = 0
+    why: list[str] = []
     t0 = time.perf_counter()
     t0_wall = time.time()
     with Sampler(server) as sampler:
         while done < sessions:
             n = min(wave, sessions - done)
-            failures += await _churn_wave(server, n, rng, settle)
+            failures += await _churn_wave(server, n, rng, settle, why)
             done += n
             trajectory.append((done, round(server.rss_bytes() / MB, 1)))
         churn_wall = time.perf_counter() - t0
@@ -363,6 +364,7 @@ async def _churn(server, sessions, wave, settle, cleanup_timeout, seed, warm_wav
         "rss_growth_second_half_mb": _r(tail[-1] - tail[0], 1) if tail else None,
         "wave": wave,
         "failed_sessions": failures,
+        "failures": why,
         "churn_wall_s": _r(churn_wall, 1),
         "warm_up_cleaned": warm,
         "peak_session_count": peak_count,
@@ -416,18 +418,24 @@ async def _churn_rounds(server, rounds, **kw):
     return first
 
 
-async def _churn_wave(server, n, rng, settle) -> int:
-    async def one() -> bool:
+async def _churn_wave(server, n, rng, settle, why: list[str] | None = None) -> int:
+    """Open ``n`` sessions at once, one update each, close them: how many failed (and in
+    ``why``, what each failure was: an exception, or the update that got no answer)."""
+
+    async def one() -> bool | str:
         s = BokehSession(server.base_url, origin=server.origin)
         try:
             await s.open(timeout=120)
-            _, _, a = await _one_update(s, rng, settle, 60)
-            return a.answered
+            title, value, a = await _one_update(s, rng, settle, 60)
+            return True if a.answered else f"no answer to {title} = {value!r}: {a}"
         finally:
             await s.close()
 
     results = await asyncio.gather(*(one() for _ in range(n)), return_exceptions=True)
-    return sum(1 for r in results if r is not True)
+    failed = [r for r in results if r is not True]
+    if why is not None:
+        why.extend(r if isinstance(r, str) else f"{type(r).__name__}: {r}" for r in failed)
+    return len(failed)
 
 
 # ------------------------------------------------------------------------- disconnect

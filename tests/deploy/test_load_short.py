@@ -57,8 +57,8 @@ def churn(probed_server):
     )
 
 
-def test_twenty_sessions_opened_and_closed_are_cleaned_up(churn):
-    assert churn["failed_sessions"] == 0
+def test_twenty_sessions_opened_and_closed_are_cleaned_up(churn, probed_server):
+    assert churn["failed_sessions"] == 0, (churn["failures"], probed_server.log()[-3000:])
     assert churn["peak_session_count"] >= 5  # the probe saw them live ...
     assert churn["cleaned_up"], churn["sessions_after_cleanup"]  # ... and Bokeh destroyed them
 
