@@ -14,9 +14,11 @@ A *family* bundles the three curves of one source. Adding a family means adding 
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -402,12 +404,21 @@ class DeGroote2016ForceVelocity(ForceVelocityCurve):
         z = self.d2 * x + self.d3
         return self.d1 * np.arcsinh(z) + self.d4, self.d1 * self.d2 / np.sqrt(z * z + 1.0)
 
+    @cached_property
+    def _range(self) -> tuple[float, float]:
+        """F_V at e_min and e_max, ascending (floats: the overdamped balance calls
+        :meth:`inverse` in its Newton loop, where numpy on two points costs 3x the rest)."""
+        ends = [
+            self.d1 * math.asinh(self.d2 * e + self.d3) + self.d4 for e in (self.e_min, self.e_max)
+        ]
+        return min(ends), max(ends)
+
     def inverse(self, y: ArrayLike) -> Array:
         y = np.asarray(y, dtype=float)
         # a force beyond the curve's values at e_min and e_max gives that end; clipped
         # first, as sinh of it overflows (a force far outside, e.g. the overdamped
         # chain's F / a as the activation a goes to 0)
-        lo, hi = np.sort(self(np.array([self.e_min, self.e_max])))
+        lo, hi = self._range
         e = (np.sinh((np.clip(y, lo, hi) - self.d4) / self.d1) - self.d3) / self.d2
         return np.clip(e, self.e_min, self.e_max)
 
