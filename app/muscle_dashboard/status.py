@@ -110,11 +110,10 @@ def status_html(out: Outcome, *, server_ms: float | None = None) -> str:
     assert v is not None  # compute() sets it whenever it sets result
     chain = res.chain
     linear = rep.word
+    done = f"t = {_num(float(res.t[-1]), 's')} of {_num(chain.t_end, 's')} done"
     if word == "stopped":
-        done = f"t = {_num(float(res.t[-1]), 's')} of {_num(chain.t_end, 's')} done"
         detail = f"{out.stopped_text} ({done})"
     elif word == "failed":
-        done = f"t = {_num(float(res.t[-1]), 's')} of {_num(chain.t_end, 's')} done"
         detail = f"the solver could not go on ({done}): {html.escape(res.message)}"
     elif word == "splits":
         detail = f"two groups form; the spread grew 10-fold by t = {_num(v.time_to_split, 's')}"
