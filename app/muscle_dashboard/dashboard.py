@@ -35,6 +35,7 @@ from muscle_core.muscle import Muscle
 
 from . import layout, text, urlstate
 from .controls import ModelControls, Presets
+from .held import held, track
 from .jobs import EXECUTOR, Background, Scheduler, default_runs
 from .runner import (
     CHAIN_FIELDS,
@@ -195,6 +196,7 @@ class Dashboard:
         self.show_messages(refusals)
         if served:
             self._doc.on_session_destroyed(self.release)
+            track(self._doc)
         if self._first_pending:
             self.spinner.visible = True
             self._set_loading(True)
@@ -518,11 +520,7 @@ class Dashboard:
     @contextmanager
     def _held(self):
         """One message to the browser for everything changed inside (Panel's hold)."""
-        doc = self._doc
-        if doc is None:
-            yield
-            return
-        with pn.io.hold(doc):
+        with held(self._doc):
             yield
 
     def _deliver(self, out: Outcome) -> None:

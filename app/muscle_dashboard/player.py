@@ -29,7 +29,8 @@ from bokeh.models import (
     Select,
     Slider,
 )
-from panel.io import hold
+
+from .held import held
 
 __all__ = ["LOOP_POLICIES", "SLOW_MOTION", "SPEEDS", "FramePlayer", "frame_ms"]
 
@@ -216,7 +217,7 @@ class FramePlayer:
     def _changed(self, _attr: str, _old: Any, new: Any) -> None:
         # one message to the browser for the frame (bars, heading, readout, marker), not
         # one per changed property: a third of the frame's cost at N = 17
-        with hold(self.slider.document):
+        with held(self.slider.document):
             self._on_frame(int(new))
 
     @property

@@ -434,8 +434,10 @@ class BokehSession:
         origin: str | None = None,
         cookies: str | None = None,
         answer_css: tuple[str, ...] = ANSWER_CSS,
+        query: str = "",
     ) -> None:
         self.base_url = base_url.rstrip("/")
+        self.query = query  # the page's query string, "?lambda_m=1.2" (a link)
         self.answer_css = answer_css
         self.answer_ids: set[str] = set()
         self.app_path = app_path
@@ -471,7 +473,10 @@ class BokehSession:
             await self._ws.write_message(frame)
         return msgid
 
-    async def open(self, timeout: float = 60.0) -> None:
+    async def open(self, timeout: float = 60.0, ready: bool = True) -> None:
+        """Open the page as BokehJS does. ``ready=False`` stops after the document is
+        pulled, before ``document_ready`` (a browser still building its views; then
+        :meth:`send_ready`)."""
         from bokeh.protocol import Protocol
         from bokeh.protocol.receiver import Receiver
         from tornado.httpclient import AsyncHTTPClient, HTTPRequest
@@ -483,7 +488,7 @@ class BokehSession:
         # on queued ones after connect_timeout: let every session's GET go out at once.
         page = await AsyncHTTPClient(max_clients=1000).fetch(
             HTTPRequest(
-                self.base_url + self.app_path,
+                self.base_url + self.app_path + self.query,
                 headers=headers,
                 follow_redirects=False,
                 connect_timeout=timeout,
@@ -551,12 +556,17 @@ class BokehSession:
             if classes & set(BUSY_CSS):
                 self.busy_ids.add(mid)
         self._reader = asyncio.create_task(self._read_loop())
+        if ready:
+            await self.send_ready()
+        self.open_seconds = time.perf_counter() - t0
+
+    async def send_ready(self) -> None:
+        """Announce ``document_ready``: BokehJS does once it has built the page's views."""
         ready = {"type": "event", "name": "document_ready", "values": {}}
         await self._send(
             "PATCH-DOC",
             {"events": [{"kind": "MessageSent", "msg_type": "bokeh_event", "msg_data": ready}]},
         )
-        self.open_seconds = time.perf_counter() - t0
 
     async def _read_message(self) -> Any:
         while True:
