@@ -8,13 +8,16 @@ the server process for a class (after the first page).
 from contextlib import nullcontext
 
 import panel as pn
-from muscle_dashboard import bokeh_fixes, bokehjs_fixes, server, urlstate
+from muscle_dashboard import bokeh_fixes, bokehjs_fixes, panel_fixes, server, urlstate
 from muscle_dashboard.dashboard import Dashboard
 from panel.io.resources import get_dist_path
 
 # three of Bokeh's per-model costs, contained: a page open took 0.36 s of server CPU,
 # 0.22 s with them (docs/upstream-bokeh-per-model-costs.md)
 bokeh_fixes.install()
+# a message Panel queued while writing the page's previous one waited for the next write:
+# a click's whole answer (docs/upstream-panel-stranded-writes.md)
+panel_fixes.install()
 pn.extension(notifications=False, design="bootstrap")
 
 doc = pn.state.curdoc

@@ -50,6 +50,7 @@ from typing import Any
 import numpy as np
 import psutil
 from harness import (
+    RELEASE,
     REPO,
     BokehSession,
     LabServer,
@@ -138,11 +139,11 @@ async def _one_update(
         raise ProtocolFailure("the document has no slider to move")
     slider = session.sliders[int(rng.integers(0, len(session.sliders)))]
     value = slider_value(slider, rng)
-    # the position alone. A browser's click on the track sends its release too
-    # (RELEASE), but a fresh page of this app given both while its first answer is in
-    # work may never answer (reproduced: 6 of 10 pages; the note): until that is
-    # fixed, the load runs measure what they measured before
-    answer = await session.set_and_wait(slider.id, "value", value, settle=settle, timeout=timeout)
+    # the position and its release in one message, as a browser sends a click on the
+    # track: an app may take a move without its release for part of a drag
+    answer = await session.set_and_wait(
+        slider.id, "value", value, settle=settle, timeout=timeout, also=RELEASE
+    )
     slider.value = value
     return slider.title, value, answer
 
@@ -456,7 +457,7 @@ async def _disconnect(server, clients, cleanup_timeout, seed):
         else:
             value = slider.end - k * slider.step
         s.drain()
-        sent, _ = await s.change(slider.id, "value", value)
+        sent, _ = await s.change(slider.id, "value", value, RELEASE)
         busy, answered = await s.wait_busy(timeout=30)
         s.abort()
         dropped.append(

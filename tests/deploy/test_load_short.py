@@ -81,7 +81,7 @@ def test_one_session_flooding_moves_does_not_hold_up_another(probed_server):
     """An anonymous page sends position after position as fast as its socket goes (no
     wait for any answer): the server takes them, another page's moves are still
     answered, and /liveness answers throughout."""
-    from harness import BokehSession
+    from harness import RELEASE, BokehSession
 
     async def run() -> dict:
         victim, flood = (
@@ -111,7 +111,7 @@ def test_one_session_flooding_moves_does_not_hold_up_another(probed_server):
             while time.monotonic() < stop:
                 k += 1
                 value = round(1.0 + 0.01 * (k % 30), 3)
-                a = await victim.set_and_wait(lam.id, "value", value, timeout=60)
+                a = await victim.set_and_wait(lam.id, "value", value, timeout=60, also=RELEASE)
                 latencies.append(a.latency if a.answered else None)
                 await asyncio.sleep(0.3)
 
@@ -123,7 +123,7 @@ def test_one_session_flooding_moves_does_not_hold_up_another(probed_server):
                 live.append((code, time.monotonic() - t0))
 
         await asyncio.gather(flooding(), moving(), probing())
-        after = await victim.set_and_wait(lam.id, "value", 1.4, timeout=60)
+        after = await victim.set_and_wait(lam.id, "value", 1.4, timeout=60, also=RELEASE)
         # every message of the flood acknowledged: none dropped, none left waiting
         done = await asyncio.wait_for(asyncio.gather(*acks, return_exceptions=True), 120)
         acked = sum(not isinstance(d, BaseException) for d in done)
