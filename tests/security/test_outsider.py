@@ -194,6 +194,8 @@ async def _ws(server, cookies, token, origin=None, send=(), until=None):
             await ws.write_message(frame)
         quiet = 90 if until else 10
         while (frame := await asyncio.wait_for(ws.read_message(), quiet)) is not None:
+            if isinstance(frame, bytes):  # a patch's buffer (the page's plots' data)
+                frame = f"<{len(frame)} bytes>"
             frames.append(frame)
             if until and until in frame:
                 ws.close()
