@@ -101,3 +101,33 @@ def test_a_click_before_document_ready_is_answered(lab_server):
     assert any(v not in (None, "computing") for v in texts), (
         f"no answer before document_ready; the status got the verdicts {texts}"
     )
+
+
+def test_clicks_right_after_document_ready_are_all_answered(lab_server):
+    """Ten pages opened at once, each clicking chi_BM's track as soon as it has sent
+    document_ready, three times. Panel 1.9.4 left an answer queued when it was queued while
+    the page's previous message was being written (docs/upstream-panel-stranded-writes.md):
+    16 of 200 such clicks went unanswered without app/muscle_dashboard/panel_fixes.py;
+    without it, this test failed in 3 of 4 runs (1, 8 and 1 of 30 clicks)."""
+
+    async def one(value: float) -> bool:
+        page = BokehSession(lab_server.base_url, origin=lab_server.origin)
+        try:
+            await page.open(timeout=120)
+            chi = next(s for s in page.sliders if abs(s.end - 0.01) < 1e-12)
+            answer = await page.set_and_wait(
+                chi.id, "value", value, timeout=20, also=("value_throttled",)
+            )
+            return answer.answered
+        finally:
+            await page.close()
+
+    async def run() -> list[bool]:
+        answered: list[bool] = []
+        for _ in range(3):
+            value = round(random.uniform(0.001, 0.009), 5)
+            answered += await asyncio.gather(*(one(value) for _ in range(10)))
+        return answered
+
+    answered = asyncio.run(run())
+    assert all(answered), f"{answered.count(False)} of {len(answered)} clicks unanswered"
