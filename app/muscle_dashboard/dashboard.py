@@ -17,6 +17,7 @@ newest-wins job) only when another of its settings changes, and a click on it se
 
 from __future__ import annotations
 
+import asyncio
 import logging
 import threading
 import time
@@ -28,6 +29,7 @@ from typing import Any
 
 import panel as pn
 from bokeh.models import Div
+from panel.io.state import set_curdoc
 from tornado.ioloop import IOLoop
 
 from muscle_core.chain import Chain
@@ -465,10 +467,18 @@ class Dashboard:
             self._loop.add_callback(schedule)
 
     def in_turns(self, steps: list[Callable[[], object]]) -> None:
-        """Run ``steps`` in order, one per turn of the event loop, each under the document
-        lock: the I/O that is ready meanwhile (other sessions' messages) is handled
-        between them (a timer's callback runs after it; a next-tick callback before)."""
+        """Run ``steps`` in order, one per turn of the event loop: the I/O that is ready
+        meanwhile (other sessions' messages) is handled between them (a timer's callback
+        runs after it; a next-tick callback before).
+
+        Served, the steps hold this page's document lock from the first to the last, and
+        Bokeh answers the browser's pull under that lock: the pulled page holds what the
+        steps made, which therefore need not be sent (:func:`.held.unseen`)."""
         if not steps:
+            return
+        context = None if self._doc is None else self._doc.session_context
+        if self._loop is not None and context is not None:
+            self._loop.spawn_callback(context.with_locked_document, partial(self._steps, steps))
             return
         first, rest = steps[0], steps[1:]
         if self._loop is None:
@@ -487,6 +497,19 @@ class Dashboard:
                     self._loop.call_later(0.0, partial(self.in_turns, rest))
 
         self._dispatch(step)
+
+    async def _steps(self, steps: list[Callable[[], object]], doc: Any) -> None:
+        with set_curdoc(doc):
+            for k, step in enumerate(steps):
+                if k:
+                    # a timer, not a bare yield: the loop reads the sockets that are ready
+                    # before it runs timers, and a yielded task before both
+                    await asyncio.sleep(1e-6)
+                try:
+                    step()
+                except Exception as exc:  # keep the session: report it, build the rest
+                    log.exception("dashboard update failed")
+                    self.show_messages([f"update failed: {type(exc).__name__}: {exc}"])
 
     def _set_busy(self, rid: int) -> None:
         if self._loop is not None:

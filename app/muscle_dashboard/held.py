@@ -55,3 +55,17 @@ def held(doc: Document | None) -> Iterator[None]:
             yield
         finally:
             doc.unhold()
+
+
+@contextmanager
+def unseen(doc: Document | None) -> Iterator[None]:
+    """Changes that no browser can have seen: made by a page's first build while it holds
+    the document's lock (Dashboard.in_turns), so before any pull, which carries them.
+    Panel's hold does not send them before document_ready, saving the build's second
+    serialisation (some 70 kB, 11-15 ms of a page open) for a client whose websocket has
+    opened; once the page is ready (a test's page), they are sent as :func:`held` does."""
+    if doc is None:
+        yield
+    else:
+        with pn.io.hold(doc):
+            yield

@@ -39,6 +39,7 @@ from bokeh.models import Line as BkLine
 from bokeh.models import Text as BkText
 
 from . import text
+from .held import unseen
 from .player import SLOW_MOTION_NAME
 from .views import explain
 
@@ -333,7 +334,7 @@ def main(dash: Dashboard) -> list[Any]:
         def build_live() -> None:
             dash.build_live = None
             doc = pn.state.curdoc
-            with doc.models.freeze() if doc is not None else nullcontext(), dash._held():
+            with doc.models.freeze() if doc is not None else nullcontext(), unseen(doc):
                 fill_stage(dash, stage, status)
 
         dash.build_live = build_live

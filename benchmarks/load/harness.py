@@ -458,6 +458,7 @@ class BokehSession:
         self.connect_seconds: float | None = None
         self.pull_seconds: float | None = None
         self.busy_ids: set[str] = set()
+        self.patches_before_pull = 0  # PATCH-DOC messages that came before the pulled page
         self.trace: list[tuple[float, list[dict[str, Any]]]] | None = None  # set [] to record
 
     # -- framing
@@ -520,11 +521,13 @@ class BokehSession:
         await self._send("PULL-DOC-REQ", {})
 
         async def pull_reply() -> Any:
-            # Patches the server sends before its reply are already in the pulled document.
+            # Patches the server sends before its reply are already in the pulled document
+            # (BokehJS drops them too): counted, not applied.
             while True:
                 msg = await self._read_message()
                 if msg is None or msg.header["msgtype"] != "PATCH-DOC":
                     return msg
+                self.patches_before_pull += 1
 
         reply = await asyncio.wait_for(pull_reply(), timeout)
         if reply is None or reply.header["msgtype"] != "PULL-DOC-REPLY":

@@ -131,3 +131,26 @@ def test_clicks_right_after_document_ready_are_all_answered(lab_server):
 
     answered = asyncio.run(run())
     assert all(answered), f"{answered.count(False)} of {len(answered)} clicks unanswered"
+
+
+def test_a_page_is_pulled_after_its_build_which_is_not_sent_twice(lab_server):
+    """A served page builds its plots in turns after it is sent (Dashboard.in_turns), under
+    its document lock, and Bokeh answers a pull under that lock: a client that connects at
+    once pulls the built page, and is not sent the build as a patch before it (about 70 kB
+    that its pull carries again)."""
+
+    async def one() -> tuple[int, int]:
+        page = BokehSession(lab_server.base_url, origin=lab_server.origin)
+        try:
+            await page.open(timeout=120, ready=False)
+            plots = sum(1 for m in page.models.values() if m["name"] == "Plot")
+            return plots, page.patches_before_pull
+        finally:
+            await page.close()
+
+    async def run() -> list[tuple[int, int]]:
+        return list(await asyncio.gather(*(one() for _ in range(5))))
+
+    pages = asyncio.run(run())
+    assert all(plots == 3 for plots, _ in pages), pages  # force-length, spectrum, chain
+    assert all(before == 0 for _, before in pages), pages
