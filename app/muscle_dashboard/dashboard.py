@@ -445,8 +445,7 @@ class Dashboard:
             try:
                 fn()
             except Exception as exc:  # keep the session alive and say what happened
-                log.exception("dashboard update failed")
-                self.show_messages([f"update failed: {type(exc).__name__}: {exc}"])
+                self._failed(exc)
 
         def schedule() -> None:
             try:
@@ -508,8 +507,12 @@ class Dashboard:
                 try:
                     step()
                 except Exception as exc:  # keep the session: report it, build the rest
-                    log.exception("dashboard update failed")
-                    self.show_messages([f"update failed: {type(exc).__name__}: {exc}"])
+                    self._failed(exc)
+
+    def _failed(self, exc: Exception) -> None:
+        """A callback of this page failed: logged, and said on the page."""
+        log.exception("dashboard update failed")
+        self.show_messages([f"update failed: {type(exc).__name__}: {exc}"])
 
     def _set_busy(self, rid: int) -> None:
         if self._loop is not None:
@@ -542,7 +545,7 @@ class Dashboard:
 
     @contextmanager
     def _held(self):
-        """One message to the browser for everything changed inside (Panel's hold)."""
+        """One message to the browser for everything changed inside, none lost (held.py)."""
         with held(self._doc):
             yield
 
