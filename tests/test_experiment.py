@@ -162,6 +162,7 @@ def test_a_failed_run_reports_and_keeps_its_frames():
             {"segments": 5, "heterogeneity": Heterogeneity.uniform(6)},
             "heterogeneity has 6 segments",
         ),
+        ({"start": "relaxed"}, "start must be one of rest, uniform; got 'relaxed'"),
     ],
 )
 def test_bad_experiments_are_refused(kw, message):
@@ -223,3 +224,79 @@ def test_an_experiment_whose_chain_does_not_fit_a_float_is_refused():
     """L_opt = 1e-300 m is in range, but m_i l_s underflows: refused, not a ZeroDivisionError."""
     with pytest.raises(ValueError, match="floating point cannot hold"):
         Experiment(builtin("isometric"), Muscle(length=1e-300))
+
+
+def _rest_acceleration(exp: Experiment) -> np.ndarray:
+    """dw/dt of the chain at t = 0 with a = 0 and no motion: zero where it is at rest."""
+    ode = ExperimentODE(exp)
+    ode.set_piece(0.0, exp.protocol.lambda_start, 0.0, 0.0, 0.0, None)
+    y = np.zeros(ode.size)
+    y[0::2] = exp.initial_displacement()
+    return ode.rhs(0.0, y)[1::2] / ode.gain
+
+
+@pytest.mark.parametrize("curves", ["sfu", "degroote2016", "thelen2003"])
+@pytest.mark.parametrize("chi_bm", [0.0, 0.01])
+@pytest.mark.parametrize("lambda_m", [0.8, 1.0, 1.15, 1.4])
+def test_a_relaxed_heterogeneous_chain_starts_at_rest(curves, chi_bm, lambda_m):
+    # optimal lengths 0.23-1.54 (seed 6 at CoV 0.3): at the uniform stretch the short
+    # segment's passive force would be up to 1e9 F0
+    het = draw(20, length_cov=0.3, strength_cov=0.1, seed=6)
+    mu = Muscle(curves=curves, chi_bm=chi_bm)
+    exp = Experiment(isometric(lambda_m), mu, 20, het, perturbation=0.0)
+    eta = np.concatenate(([0.0], exp.initial_displacement(), [0.0]))
+    lam = lambda_m + np.diff(eta)
+    assert lam.sum() == pytest.approx(20 * lambda_m, rel=1e-12)
+    # Newton's second law: every node's net force is zero, to round-off of the largest
+    # passive force in the chain
+    scale = max(1.0, float(np.abs(mu.family.passive(lam / np.array(het.optimal_length))).max()))
+    assert np.abs(_rest_acceleration(exp)).max() < 1e-12 * scale
+    uniform = Experiment(isometric(lambda_m), mu, 20, None, perturbation=0.0)
+    assert not np.any(uniform.initial_displacement())
+    # start="uniform": every segment at lambda_M, and then not at rest
+    equal = Experiment(isometric(lambda_m), mu, 20, het, perturbation=0.0, start="uniform")
+    assert not np.any(equal.initial_displacement())
+    assert np.abs(_rest_acceleration(equal)).max() > 1e-3
+
+
+@pytest.mark.parametrize("lambda_m", [0.5, 0.9, 1.0])
+def test_where_the_passive_curve_is_slack_the_rest_state_is_the_nearest_to_uniform(lambda_m):
+    from scipy.optimize import minimize
+
+    het = draw(12, length_cov=0.3, seed=6)
+    r = np.array(het.optimal_length)
+    mu = Muscle(curves="thelen2003")
+    exp = Experiment(isometric(lambda_m), mu, 12, het, perturbation=0.0)
+    lam = lambda_m + np.diff(np.concatenate(([0.0], exp.initial_displacement(), [0.0])))
+    # a second method: the projection of the uniform chain onto {l_i <= r_i, sum = N lambda}
+    qp = minimize(
+        lambda z: float(((z - lambda_m) ** 2).sum()),
+        np.minimum(lambda_m, r),
+        jac=lambda z: 2 * (z - lambda_m),
+        bounds=[(None, float(x)) for x in r],
+        constraints=[{"type": "eq", "fun": lambda z: z.sum() - 12 * lambda_m}],
+        method="SLSQP",
+        options={"ftol": 1e-14, "maxiter": 500},
+    )
+    assert qp.success
+    np.testing.assert_allclose(lam, qp.x, atol=1e-7)
+    assert np.all(lam <= r + 1e-12)  # every segment slack: no passive force
+
+
+def test_below_every_optimal_length_the_uniform_chain_is_at_rest_and_kept():
+    narrow = draw(12, length_cov=0.1, seed=6)
+    assert min(narrow.optimal_length) > 0.5
+    mu = Muscle(curves="thelen2003")
+    short = Experiment(isometric(0.5), mu, 12, narrow, perturbation=0.0)
+    assert not np.any(short.initial_displacement())
+
+
+@pytest.mark.parametrize("curves", ["degroote2016", "thelen2003"])
+def test_a_chain_of_very_different_optimal_lengths_runs(curves):
+    # seed 13 of a length CoV of 0.3: from the uniform stretch one segment started at
+    # l~ = 9.9 under 1e24-1e30 F0, and the run never left t = 0 within 20,000 steps
+    het = draw(20, length_cov=0.3, seed=13)
+    exp = Experiment(builtin("campbell2011"), Muscle(curves=curves), 20, het, perturbation=0.01)
+    res = run(exp, max_steps=20_000)
+    assert res.success, res.message
+    assert res.t[-1] == pytest.approx(6.0)

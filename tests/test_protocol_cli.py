@@ -167,3 +167,24 @@ def test_an_unperturbed_protocol_run_is_uniform_until_the_stretch_moves_it(capsy
     assert max(max(r) - min(r) for r in out["stretch"]) > 0.01
     rc, _, err = _json(capsys, ["simulate", "--perturbation", "0"])
     assert rc == 2 and "--perturbation must be a number in (0, 0.1]" in err
+
+
+def test_start_rest_or_uniform_sets_the_first_frame(capsys):
+    # at lambda_M = 1.15 every passive curve is taut, so at rest each segment is at one
+    # l~ = l_i / r_i: the lengths vary exactly as the optimal lengths do
+    argv = ["simulate", "--protocol", "isometric", "--segments", "8", "--length-cov", "0.2"]
+    argv += ["--perturbation", "0"]
+    rc, rest, err = _json(capsys, argv)
+    assert rc == 0, err
+    assert rest["start"] == "rest"
+    het = rest["heterogeneity"]
+    assert rest["cov_initial_percent"] == pytest.approx(100 * het["optimal_length_cov"], rel=1e-9)
+    rc, uniform, err = _json(capsys, [*argv, "--start", "uniform"])
+    assert rc == 0, err
+    assert uniform["start"] == "uniform" and uniform["cov_initial_percent"] < 1e-9
+    with pytest.raises(SystemExit) as exc:
+        main([*argv, "--start", "relaxed"])
+    assert exc.value.code == 2
+    assert "--start: invalid choice: 'relaxed' (choose from 'rest', 'uniform')" in (
+        capsys.readouterr().err
+    )

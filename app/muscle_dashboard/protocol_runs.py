@@ -19,7 +19,7 @@ from typing import Any
 import param
 
 from muscle_core import protocol_figures as pf
-from muscle_core.experiment import VELOCITY_JUMPS, Experiment, ExperimentResult, run
+from muscle_core.experiment import STARTS, VELOCITY_JUMPS, Experiment, ExperimentResult, run
 from muscle_core.figures import PlotData
 from muscle_core.figures.protocols import runs_spec
 from muscle_core.heterogeneity import MAX_COV, draw
@@ -86,6 +86,12 @@ class ProtocolSettings(param.Parameterized):
         doc="Where the end's velocity jumps: the nodes keep theirs (inertial) or move "
         "affinely (the massless chains of Campbell 2011 and Heidlauf 2017).",
     )
+    start = param.Selector(
+        default="rest",
+        objects=list(STARTS),
+        doc="Where the segments start: where the relaxed chain is at rest (rest), or all "
+        "at lambda_M(0) (uniform: not at rest if their optimal lengths differ).",
+    )
 
 
 SETTINGS = tuple(ProtocolSettings.param.objects("existing").keys() - {"name"})
@@ -125,6 +131,7 @@ class ProtocolRequest:
             titin_stiffness=self["titin"],
             perturbation=self["perturbation"],
             velocity_jump=self["velocity_jump"],
+            start=self["start"],
         )
 
     def cli(self) -> str:
@@ -143,6 +150,8 @@ class ProtocolRequest:
             words += ["--perturbation", f"{self['perturbation']:g}"]
         if self["velocity_jump"] != "inertial":
             words += ["--velocity-jump", self["velocity_jump"]]
+        if self["start"] != "rest":
+            words += ["--start", self["start"]]
         for name, value in self.muscle:
             if value != Muscle.param[name].default:
                 words += [

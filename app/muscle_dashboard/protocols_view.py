@@ -256,6 +256,7 @@ class ProtocolsView:
             _Slider(st, "perturbation", "Perturbation a (\u00d7 l_s)", refuse, start=0.001,
                     end=0.05, step=0.001, fmt="0.000[000]"),
             _Choice(st, "velocity_jump", "Velocity jumps", refuse, buttons=True),
+            _Choice(st, "start", "Segments start", refuse, buttons=True),
         ]  # fmt: skip
         self.jobs = Background(dash.map_jobs.executor, dash._dispatch)
         #: served, the live runs' worker processes take this tab's runs too

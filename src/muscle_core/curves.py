@@ -52,6 +52,9 @@ class Curve(ABC):
     source: str = ""
     #: the curve as a PiecewisePolynomial, when it is one (lets the chain fuse curves)
     piecewise: PiecewisePolynomial | None = None
+    #: a passive curve's slack stretch: f = 0 for x <= slack, increasing beyond it
+    #: (None: increasing everywhere)
+    slack: float | None = None
 
     def __call__(self, x: ArrayLike) -> Array:
         return self.value(x)
@@ -282,6 +285,7 @@ class SFUPassiveForceLength(Curve):
     """Piecewise quadratic passive curve, zero for l <= 1, linear beyond l = 1.65."""
 
     source = _FLEXODEAL
+    slack = 1.0
     piecewise = PiecewisePolynomial(
         breaks=[1.0, 1.25, 1.5, 1.65],
         pieces=[
@@ -361,19 +365,18 @@ class ExponentialPassiveForceLength(Curve):
     """F_P(l) = (exp(kPE (l - 1) / e0) - 1) / (exp(kPE) - 1), the form De Groote et al.
     2016 and Thelen 2003 share; F_P(1) = 0 and F_P(1 + e0) = 1.
 
-    ``slack_below_one``: zero for l <= 1 (Thelen), or the formula everywhere, slightly
-    negative below l = 1 (De Groote).
+    ``slack``: 1 for zero at l <= 1 (Thelen), or None for the formula everywhere,
+    slightly negative below l = 1 (De Groote).
     """
 
     k_pe: float
     e0: float
-    slack_below_one: bool
 
     def value_and_derivative(self, x: ArrayLike) -> tuple[Array, Array]:
         x = np.asarray(x, dtype=float)
         s = self.k_pe / self.e0
         den = np.expm1(self.k_pe)
-        if not self.slack_below_one:
+        if self.slack is None:
             ex = np.exp(s * (x - 1.0))
             return (ex - 1.0) / den, s * ex / den
         ex = np.exp(s * (np.maximum(x, 1.0) - 1.0))
@@ -386,7 +389,6 @@ class DeGroote2016PassiveForceLength(ExponentialPassiveForceLength):
 
     source = _DEGROOTE
     k_pe, e0 = 4.0, 0.6
-    slack_below_one = False
 
 
 class DeGroote2016ForceVelocity(ForceVelocityCurve):
@@ -446,7 +448,7 @@ class Thelen2003PassiveForceLength(ExponentialPassiveForceLength):
 
     source = _THELEN
     k_pe, e0 = 5.0, 0.6
-    slack_below_one = True
+    slack = 1.0
 
 
 class Thelen2003ForceVelocity(ForceVelocityCurve):

@@ -32,7 +32,7 @@ the tests) dense eigenvalues of the 2(N-1) Jacobian decide.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -67,18 +67,7 @@ def _forces(exp: Experiment, het: Heterogeneity | None):
 
 
 def _with_het(exp: Experiment, het: Heterogeneity) -> Experiment:
-    return Experiment(
-        exp.protocol,
-        exp.muscle,
-        exp.segments,
-        het,
-        exp.titin_stiffness,
-        exp.damping,
-        exp.perturbation,
-        exp.seed,
-        exp.frames,
-        exp.velocity_jump,
-    )
+    return replace(exp, heterogeneity=het)
 
 
 def _newton(sf, lam: Array, t: float, total: float, a: float, attached, *, tol: float, steps: int):

@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 
 import numpy as np
@@ -47,7 +47,7 @@ from .runcontrol import DEFAULT_MAX_STEPS, Cancel, SolverRecord, Status, Watch
 from .segments import DEFAULT_DAMPING, SegmentForce
 from .titin import MAX_TITIN_STIFFNESS
 
-__all__ = ["Experiment", "ExperimentODE", "ExperimentResult", "run"]
+__all__ = ["STARTS", "Experiment", "ExperimentODE", "ExperimentResult", "run"]
 
 Array = NDArray[np.float64]
 
@@ -55,6 +55,8 @@ Array = NDArray[np.float64]
 MAX_SEGMENTS = 100_000
 #: what the nodes do where the imposed end velocity jumps (module docstring)
 VELOCITY_JUMPS = ("inertial", "affine")
+#: where the segments start (Experiment.initial_displacement)
+STARTS = ("rest", "uniform")
 #: a split: sorted stretches have a gap wider than this (in units of optimal length)
 SPLIT_GAP = 0.1
 
@@ -66,10 +68,12 @@ class Experiment:
     heterogeneity : per-segment strength and optimal length (None: uniform).
     titin_stiffness : k_T of eq. (T1), F0 per unit stretch (0: no stabiliser).
     damping : parallel damping beta, F0 per unit normalised strain rate (segments.py).
-    perturbation, seed : the initial displacements u_i(0) = eta_i l_s of DESIGN.md
-        (0 allowed: a heterogeneous chain is perturbed by its own heterogeneity).
+    perturbation, seed : the initial displacements eta_i l_s of DESIGN.md, added to the
+        start (0 allowed: a heterogeneous chain is perturbed by its own heterogeneity).
     velocity_jump : ``"inertial"`` or ``"affine"``: what the nodes do where the end's
         velocity jumps (module docstring).
+    start : ``"rest"`` (default) or ``"uniform"``: the segments start where the relaxed
+        chain is at rest, or all at the stretch lambda_M(0) (:meth:`initial_displacement`).
     """
 
     protocol: Protocol
@@ -82,8 +86,11 @@ class Experiment:
     seed: int = 0
     frames: int = 201
     velocity_jump: str = "inertial"
+    start: str = "rest"
 
     def __post_init__(self) -> None:
+        if self.start not in STARTS:
+            raise ValueError(f"start must be one of {', '.join(STARTS)}; got {self.start!r}")
         if self.velocity_jump not in VELOCITY_JUMPS:
             raise ValueError(
                 f"velocity_jump must be one of {', '.join(VELOCITY_JUMPS)}; "
@@ -131,11 +138,29 @@ class Experiment:
         return self.heterogeneity.arrays()
 
     def initial_displacement(self) -> Array:
-        """eta_i = u_i(0) / l_s: ``default_rng(seed).uniform(-a, a, N - 1)`` (DESIGN.md)."""
+        """u_i(0) / l_s: the start, plus eta_i = ``default_rng(seed).uniform(-a, a, N - 1)``
+        (DESIGN.md). Zero for a uniform chain, either start, when a = 0.
+
+        ``"rest"``: the muscle is relaxed and at rest before t = 0 (a = 0, no titin
+        bound), so its segments start where their passive forces balance
+        (:meth:`SegmentForce.rest_stretches`). That is the uniform stretch unless their
+        optimal lengths differ; then every segment starts at one l~ (or nearly, where
+        slack), and optimal lengths alone are no inhomogeneity once it is active.
+
+        ``"uniform"``: every segment at lambda_M(0), l~_i = lambda_M(0) / r_i, an
+        initial inhomogeneity of the segments' own stretches (Heidlauf et al. 2017's
+        initial half-sarcomere lengths), and not at rest: at length CoV 0.3 some draws
+        start a segment at l~ = 8-10 under 1e19-1e24 F0 of De Groote's or Thelen's
+        passive force, which no solver gets past.
+        """
+        lam0 = self.protocol.lambda_start
+        u = np.zeros(self.segments - 1)
+        if self.start == "rest":
+            u = np.cumsum(self.forces().rest_stretches(lam0)[:-1] - lam0)
         if self.perturbation == 0.0:
-            return np.zeros(self.segments - 1)
+            return u
         rng = np.random.default_rng(self.seed)
-        return rng.uniform(-self.perturbation, self.perturbation, self.segments - 1)
+        return u + rng.uniform(-self.perturbation, self.perturbation, self.segments - 1)
 
     def forces(self) -> SegmentForce:
         s, r = self.scales()
@@ -144,18 +169,7 @@ class Experiment:
         )
 
     def with_protocol(self, protocol: Protocol) -> Experiment:
-        return Experiment(
-            protocol,
-            self.muscle,
-            self.segments,
-            self.heterogeneity,
-            self.titin_stiffness,
-            self.damping,
-            self.perturbation,
-            self.seed,
-            self.frames,
-            self.velocity_jump,
-        )
+        return replace(self, protocol=protocol)
 
 
 class ExperimentODE:

@@ -188,17 +188,30 @@ def heidlauf2017(out_dir: str | Path, *, segments: int = 100, seed: int = 0) -> 
     lam = np.linspace(proto.parameters.get("passive_to", 1.05), proto.lambda_final, 201)
     k_needed = max(critical_titin_stiffness(mu, float(x)) for x in lam)
     k_t = round(1.5 * k_needed, 2)
+    # their initial inhomogeneity of half-sarcomere lengths: optimal lengths that differ,
+    # started at one length (at rest, every segment would be at one l~ instead and the
+    # optimal lengths alone no inhomogeneity; Experiment.initial_displacement)
     variations = {
-        "active (strength CoV 5 %)": draw(segments, strength_cov=0.05, seed=seed),
-        "length (optimal-length CoV 1 %)": draw(segments, length_cov=0.01, seed=seed),
+        "active (strength CoV 5 %)": (draw(segments, strength_cov=0.05, seed=seed), "rest"),
+        "length (optimal-length CoV 1 %)": (
+            draw(segments, length_cov=0.01, seed=seed),
+            "uniform",
+        ),
     }
     rows: dict[str, Any] = {}
     runs: dict[str, ExperimentResult] = {}
-    for vlabel, het in variations.items():
+    for vlabel, (het, begin) in variations.items():
         for tlabel, k in (("without titin", 0.0), (f"titin k_T = {k_t:g}", k_t)):
             # a quasi-static (massless) model in the paper: the affine velocity jump
             exp = Experiment(
-                proto, mu, segments, het, titin_stiffness=k, seed=seed, velocity_jump="affine"
+                proto,
+                mu,
+                segments,
+                het,
+                titin_stiffness=k,
+                seed=seed,
+                velocity_jump="affine",
+                start=begin,
             )
             res = run(exp)
             label = f"{vlabel}, {tlabel}"

@@ -106,6 +106,7 @@ def summary(res: ExperimentResult, enhancement: dict[str, Any] | None = None) ->
         "titin_stiffness": exp.titin_stiffness,
         "damping": exp.damping,
         "velocity_jump": exp.velocity_jump,
+        "start": exp.start,
         "force_final": float(force[-1]),
         "force_peak": float(force.max()),
         "force_peak_time": float(res.t[int(np.argmax(force))]),

@@ -15,7 +15,7 @@ import math
 from typing import Any
 
 from .chain import Chain
-from .experiment import VELOCITY_JUMPS, Experiment, run
+from .experiment import STARTS, VELOCITY_JUMPS, Experiment, run
 from .heterogeneity import DISTRIBUTIONS, MAX_COV, Heterogeneity, draw
 from .measures import force_enhancement, summary
 from .protocols import BUILTINS, load_protocol
@@ -40,6 +40,7 @@ _OPTIONS = (
     "heterogeneity_seed",
     "distribution",
     "velocity_jump",
+    "start",
 )
 
 
@@ -77,6 +78,13 @@ def add_protocol_options(p: argparse.ArgumentParser) -> None:
         choices=VELOCITY_JUMPS,
         help="where the end's velocity jumps: inertial (the nodes keep theirs; default) or "
         "affine (the massless-chain response)",
+    )
+    g.add_argument(
+        "--start",
+        default=None,
+        choices=STARTS,
+        help="where the segments start: rest (the relaxed chain's passive balance; default) "
+        "or uniform (all at lambda_M(0), not at rest if optimal lengths differ)",
     )
 
 
@@ -142,6 +150,7 @@ def build_experiment(args: argparse.Namespace, chain: Chain) -> Experiment:
         chain.seed,
         chain.frames,
         args.velocity_jump or "inertial",
+        args.start or "rest",
     )
 
 

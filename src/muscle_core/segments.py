@@ -105,6 +105,36 @@ class SegmentForce:
             c += self.beta
         return f, k * self.inv_r, c * self.inv_r
 
+    def rest_stretches(self, lambda_m: float) -> Array:
+        """Stretches l_i at which the relaxed segments (a = 0) are at rest at muscle
+        length lambda_m: (E1) of equilibria.py with a = 0, in closed form.
+
+        A relaxed segment at rest carries G(l~_i), G = (1 - chi) F_P + chi F_NH: one
+        curve for every segment, as s_i scales the active force only. Where G increases,
+        equal tensions mean equal l~_i, so l_i = r_i x with x = N lambda_m / sum r_i.
+        Where G is flat (F_P = 0 up to its slack stretch x_s, and chi = 0), every chain
+        with all l~_i <= x_s is at rest; this takes the one nearest the uniform chain,
+        l_i = min(c, r_i x_s) with sum l_i = N lambda_m. It is the uniform chain
+        wherever that is at rest, and the two cases meet at x = x_s.
+        """
+        n = self.inv_r.size
+        if self.uniform_r:
+            return np.full(n, float(lambda_m))
+        r = 1.0 / self.inv_r
+        total = n * float(lambda_m)
+        x = total / r.sum()
+        slack = self.passive.slack
+        if self.chi or slack is None or x >= slack:
+            return r * x
+        # water-filling: the level c where sum_i min(c, cap_i) = total; below the k-th
+        # smallest cap, the k smaller ones are full and the others share the rest
+        cap = r * slack
+        srt = np.sort(cap)
+        full = np.concatenate(([0.0], np.cumsum(srt)[:-1]))
+        level = (total - full) / (n - np.arange(n))
+        k = int(np.argmax(level <= srt))
+        return np.minimum(level[k], cap)
+
     def unloaded(self, lam: Array, a: float, attached: Array | None) -> Array:
         """(1 - chi) F_P + F_T: the titin-borne passive force, which (T1) assumes >= 0."""
         x = lam * self.inv_r

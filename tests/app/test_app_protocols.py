@@ -187,6 +187,20 @@ def test_a_superseded_run_is_stopped_and_never_shown(document):
     dash.release()
 
 
+@pytest.mark.parametrize("start", ["rest", "uniform"])
+def test_the_start_is_the_one_chosen(dashboard, start):
+    # optimal lengths that differ: at rest the lengths vary as they do, at one length not
+    view = _open(dashboard)
+    _control(view, "segments")._set(12)
+    _control(view, "length_cov")._set(0.1)
+    _control(view, "start")._set(start)
+    _, res = _direct(n=12, length_cov=0.1, start=start)
+    cov = _column(view, "cov", "run0", "cov")
+    np.testing.assert_allclose(cov, res.cov, rtol=1e-9, atol=1e-12)
+    assert (cov[0] > 5.0) == (start == "rest")
+    assert ("--start uniform" in view.current.request.cli()) == (start == "uniform")
+
+
 def test_a_run_over_the_budget_stops_and_gives_the_cli_command(dashboard, monkeypatch):
     monkeypatch.setattr(runner, "BUDGET", RunBudget(seconds=60.0, steps=300))
     view = _open(dashboard)
@@ -204,6 +218,7 @@ def test_a_run_over_the_budget_stops_and_gives_the_cli_command(dashboard, monkey
     for field in ("segments", "heterogeneity", "titin_stiffness", "perturbation", "seed"):
         assert getattr(exp, field) == getattr(mine, field), field
     assert exp.velocity_jump == mine.velocity_jump
+    assert exp.start == mine.start
 
 
 class _DyingWorkers:
