@@ -64,3 +64,68 @@ def test_overdamped_refuses_a_passive_muscle():
     assert not r.success and "activation" in r.message
     # a run that never started says so: not "grows" from its one frame
     assert verdict(r) == Verdict(False, False, None, "failed")
+
+
+def _stiff(**kw):
+    """A stiff base material (chi_BM = 0.05, kappa/sigma0 = 1000): rates of ~2e4 1/s."""
+    return Chain(Muscle(chi_bm=0.05, kappa_ratio=1000.0), lambda_m=1.15, model="overdamped", **kw)
+
+
+@pytest.mark.parametrize(
+    ("chain", "size"),
+    # near the uniform chain, where every segment's rate responds: in the stiff one a
+    # deviation of 1e-4 would carry 1.6 F0, past the active force, so 1e-6
+    [(Chain(model="overdamped"), 1e-4), (_stiff(segments=6), 1e-6)],
+)
+def test_the_overdamped_jacobian_is_the_finite_difference_jacobian(chain, size):
+    from muscle_core.overdamped import OverdampedChain
+
+    model = OverdampedChain(chain)
+    lam = chain.lambda_m + size * np.sin(np.arange(chain.segments))
+    lam += chain.lambda_m - lam.mean()
+    assert np.all(model.slopes(lam)[1] > 0)
+    jac = model.jacobian(0.0, lam)
+    h = 1e-3 * size
+    fd = np.column_stack(
+        [
+            (model.rhs(0.0, lam + h * d) - model.rhs(0.0, lam - h * d)) / (2 * h)
+            for d in np.eye(lam.size)
+        ]
+    )
+    np.testing.assert_allclose(jac, fd, atol=1e-5 * np.abs(jac).max())
+
+
+def test_bdf_agrees_with_rk45_where_the_base_material_is_stiff():
+    chain = _stiff(segments=4, t_end=0.03, frames=11)
+    rk45, bdf = simulate(chain, method="rk45"), simulate(chain, method="bdf")
+    assert rk45.success and bdf.success and bdf.method == "bdf-overdamped"
+    assert np.ptp(rk45.stretch, axis=1).max() > 0.01  # the deviations it integrates
+    assert np.abs(bdf.stretch - rk45.stretch).max() < 1e-7
+
+
+def test_auto_takes_bdf_for_a_stiff_chain_and_rk45_at_the_papers_muscle():
+    from muscle_core.overdamped import STIFF_STEPS, OverdampedChain
+
+    paper = simulate(Chain(model="overdamped"))
+    assert paper.method == "rk45-overdamped" and paper.success
+    chain = _stiff(segments=4)
+    model = OverdampedChain(chain)
+    assert model.stability_steps(chain.initial_stretch(), chain.t_end) > 30 * STIFF_STEPS
+    res = simulate(chain)
+    assert res.method == "bdf-overdamped" and res.success
+    assert res.n_steps < 1000  # RK45's stability alone would need some 30,000
+    # the base material stabilises lambda_M = 1.15 (fig. 6): back to the uniform chain
+    np.testing.assert_allclose(res.stretch[-1], 1.15, atol=1e-9)
+
+
+def test_auto_leaves_bdf_for_rk45_where_the_rates_switch():
+    # chi_BM = 0.02, kappa/sigma0 = 100: most segments start at an end of F_V, BDF's
+    # steps fall to ~1e-9 s at t = 2.9e-4 s, and RK45 takes over from there
+    chain = Chain(
+        Muscle(chi_bm=0.02, kappa_ratio=100.0), lambda_m=1.15, model="overdamped",
+        t_end=3.0, frames=11,
+    )  # fmt: skip
+    rk45, auto = simulate(chain, method="rk45"), simulate(chain)
+    assert rk45.success and auto.success
+    assert auto.method == "bdf+rk45-overdamped"
+    np.testing.assert_allclose(auto.stretch, rk45.stretch, atol=1e-7)

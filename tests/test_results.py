@@ -51,7 +51,9 @@ def test_bad_options_are_refused(kwargs, message):
 
 
 def test_overdamped_refuses_a_method_it_does_not_use():
-    with pytest.raises(ValueError, match="method must be one of rk45 for the overdamped model"):
+    with pytest.raises(
+        ValueError, match="method must be one of auto, rk45, bdf for the overdamped model"
+    ):
         simulate(Chain(model="overdamped"), method="cvode")
     assert simulate(Chain(model="overdamped", t_end=1.0), method="rk45").success
 

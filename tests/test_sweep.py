@@ -341,8 +341,8 @@ def test_grid_forms_and_seeds():
         (["--method", "bdf"], "--method applies to --nonlinear ensembles"),
         (["--rtol", "1e-6"], "--rtol applies to --nonlinear ensembles"),
         (
-            ["--nonlinear", "--model", "overdamped", "--method", "bdf"],
-            "--method must be one of rk45",
+            ["--nonlinear", "--model", "overdamped", "--method", "cvode"],
+            "--method must be one of auto, rk45, bdf for the overdamped model",
         ),
     ],
 )

@@ -78,8 +78,9 @@ CHAIN_FIELDS = tuple(n for n, owner in MODEL_PARAMETERS.items() if owner is Chai
 #: what a student sees when a run used up its budget
 STOPPED = "stopped: this setting needs more than the server allows; use the CLI"
 #: ... and after it, for the overdamped model: far from the paper's muscle (elastic forces
-#: that dwarf the active one) its RK45 crawls, on the CLI too (README, the solvers), while
-#: the inertial chain may take such a setting in a fraction of a second
+#: that dwarf the active one, segments switching at the ends of F_V) both its solvers
+#: crawl, on the CLI too (README, the solvers), while the inertial chain may take such a
+#: setting in a fraction of a second
 STOPPED_OVERDAMPED = "the overdamped model is slow here on the CLI too; try the inertial model"
 
 
@@ -134,8 +135,9 @@ Cancel = threading.Event | Callable[[], bool]
 def _run(chain: Chain, cancel: Cancel | None) -> SimulationResult:
     """One dashboard run: within the server's budget, stopped early once ``cancel`` is set.
     The inertial chain by the faster solver for its size ("auto": the compiled Rodas3 for
-    a class's N = 17, CVODE for large chains), the overdamped one by its only method
-    (rk45); at the library's default tolerance."""
+    a class's N = 17, CVODE for large chains), the overdamped one by its own default
+    (RK45, or BDF where a stiff base material needs it); at the library's default
+    tolerance."""
     method = "auto" if chain.model == "inertial" else None
     return simulate(
         chain, method=method, wall_time=BUDGET.seconds, max_steps=BUDGET.steps, cancel=cancel

@@ -417,7 +417,8 @@ def parser() -> argparse.ArgumentParser:
                 default=None,
                 help="integrator: cvode (default), rodas3 (compiled; the isometric chain with "
                 "the sfu curves), auto (rodas3 up to N = 25, else cvode), bdf, radau or lsoda "
-                "for the inertial model; rk45 (default, the only one) for --model overdamped",
+                "for the inertial model; auto (default: rk45, or bdf where a stiff base material "
+                "makes rk45 slow), rk45 or bdf for --model overdamped",
             )
             s.add_argument(
                 "--rtol",

@@ -45,12 +45,15 @@ from numpy.typing import NDArray
 from .runcontrol import DEFAULT_MAX_STEPS, Status, Watch, solver_text
 
 if TYPE_CHECKING:
+    from collections.abc import Callable
+
     from scipy.integrate import OdeSolver
     from scipy.sparse import csc_matrix
 
 __all__ = [
     "AUTO_RODAS3_MAX_SIZE",
     "DENSE_TEMPLATE_MAX",
+    "GAVE_UP",
     "LBAND",
     "METHODS",
     "UBAND",
@@ -378,14 +381,23 @@ def _scipy(ode, layout, method, t_eval, y0, rtol, atol, watch, counts):
     return t, y, status, msg, f"scipy-{method}"
 
 
+#: step_through's message when its ``give_up`` said so (the caller goes on another way)
+GAVE_UP = "gave up"
+
+
 def step_through(
-    solver: OdeSolver, t_eval: Array, watch: Watch
+    solver: OdeSolver,
+    t_eval: Array,
+    watch: Watch,
+    give_up: Callable[[OdeSolver], bool] | None = None,
 ) -> tuple[Array, Array, Status, str]:
     """Step a scipy OdeSolver to t_eval[-1], as solve_ivp does, within ``watch``'s budget.
 
     Frames come from the solver's dense output over each step, as solve_ivp's
     ``t_eval``. Returns (times reached, states there, status, message); a stopped run's
-    message is left to the caller (:meth:`Watch.stop_message`).
+    message is left to the caller (:meth:`Watch.stop_message`). ``give_up(solver)``,
+    asked after each step, ends the stepping with Status.FAILED and :data:`GAVE_UP`:
+    the solver is then at solver.t, past the last frame returned.
     """
     y = np.empty((t_eval.size, solver.n))
     y[0] = solver.y
@@ -401,6 +413,8 @@ def step_through(
         if j > k:
             y[k:j] = solver.dense_output()(t_eval[k:j]).T
             k = j
+        if give_up is not None and k < t_eval.size and give_up(solver):
+            return t_eval[:k], y[:k], Status.FAILED, GAVE_UP
     return (
         t_eval,
         y,

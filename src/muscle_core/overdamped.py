@@ -7,15 +7,22 @@ makes the strain rates sum to zero:
 
 Given the stretches, each e_i is the inverse force-velocity curve at
 (T/F0 - (1-chi) F_P - chi F_NH) / ((1-chi) a F_A), and T solves sum_i e_i(T) = 0, which
-is monotone in T; a safeguarded Newton iteration finds it. The resulting ODE in l is
-not stiff (its rates are the slow roots -K/c of the damped spectrum), so RK45 suffices.
-It integrates the deviations d_i = l_i - lambda_M, so that rtol bounds their error (a
-relative tolerance on l ~ 1 would allow errors of 1e-6 in deviations of 1e-7).
+is monotone in T; a safeguarded Newton iteration finds it. The resulting ODE in l has
+the slow roots -K/c of the damped spectrum as its rates: at the paper's muscle about
+1 1/s, where explicit RK45 takes a few dozen steps. A stiff base material makes them
+fast (chi_BM = 0.05 and kappa/sigma0 = 1000: 1.8e4 1/s; RK45 reached t = 0.33 s of 6 in
+15 s at N = 4), so ``"auto"`` takes BDF with the exact Jacobian (:meth:`jacobian`) where
+RK45 would be held by stability rather than accuracy, and goes back to RK45 where BDF
+fails or stalls (:data:`WINDOW`). It integrates the deviations
+d_i = l_i - lambda_M, so that rtol bounds their error (a relative tolerance on l ~ 1
+would allow errors of 1e-6 in deviations of 1e-7).
 """
 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
@@ -25,17 +32,23 @@ from .integrate import Integration, step_through
 from .muscle import HillForce
 from .runcontrol import Status, Watch
 
+if TYPE_CHECKING:
+    from scipy.integrate import OdeSolver
+
 __all__ = [
     "ATOL_SCALE",
     "DEFAULT_RTOL",
     "METHODS",
+    "STIFF_STEPS",
     "OverdampedChain",
     "default_atol",
     "solve_overdamped",
 ]
 
-#: the overdamped model is not stiff (its rates are the slow roots -K/c): explicit RK45
-METHODS = ("rk45",)
+#: the default first: "auto" is RK45, or BDF where the chain is stiff (module docstring)
+METHODS = ("auto", "rk45", "bdf")
+#: "auto" takes BDF where RK45's stability (|h rate| <= 3.3) alone needs more steps
+STIFF_STEPS = 5000.0
 #: its default relative tolerance, on the deviations l_i - lambda_M
 DEFAULT_RTOL = 1e-6
 #: default absolute tolerance per unit of rtol and of the perturbation amplitude a, as
@@ -108,23 +121,82 @@ class OverdampedChain:
         self.n_rhs += 1
         return self.eps0 * self.rates(lam, strict=False)[0]
 
+    def slopes(self, lam: Array) -> tuple[Array, Array]:
+        """(k, c): k_i = K_i / C_i and c_i = 1 / C_i at the balance of stretches l, zero
+        for a segment whose rate does not respond (a flat part or an end of F_V).
+
+        K = dF/dl and C = dF/de over F0, so a segment's rate moves as de_i = c_i dT -
+        k_i dl_i, and sum_i de_i = 0 gives dT = sum_j k_j dl_j / sum_j c_j.
+        """
+        e, _ = self.rates(lam, strict=False)
+        _, big_k, big_c = self.hill.with_slopes(lam, e)
+        fv = self.hill.velocity
+        moves = (big_c > 1e-9) & (e > fv.e_min) & (e < fv.e_max)
+        c = np.where(moves, 1.0 / np.where(moves, big_c, 1.0), 0.0)
+        return big_k * c, c
+
+    def jacobian(self, t: float, lam: Array) -> Array:
+        """d(dl/dt)/dl = eps0 (w k^T - diag(k)), w = c / sum c (:meth:`slopes`): N x N.
+
+        Diagonal plus rank one: the implicit solver's linear algebra is dense, which at
+        N = 1000 costs 0.06 s per LU factorisation here, and BDF refactorises rarely.
+        """
+        k, c = self.slopes(lam)
+        total = float(c.sum())
+        jac = np.outer(c / total, k) if total > 0.0 else np.zeros((k.size, k.size))
+        jac[np.diag_indices(k.size)] -= k
+        return self.eps0 * jac
+
+    def stability_steps(self, lam: Array, t_end: float) -> float:
+        """RK45 steps that stability alone would need over t_end: eps0 max|k_i| t_end /
+        3.3, eps0 max|k_i| estimating the fastest rate (the spectral radius of
+        :meth:`jacobian`; near the uniform chain at chi_BM = 0.05, kappa/sigma0 = 1000, N =
+        4: 18,383 against 18,382 1/s; at the paper's muscle, N = 17: 1.405 against 1.405)."""
+        k, _ = self.slopes(lam)
+        return float(self.eps0 * np.abs(k).max() * t_end / 3.3)
+
+
+#: "auto" leaves BDF for RK45 when BDF fails, or when its last WINDOW steps were on
+#: average shorter than SLOW times RK45's stability limit 3.3 / (eps0 max|k_i|) there:
+#: where segments switch at the ends of F_V, BDF's steps can fall to 1e-9 s while RK45
+#: goes on at 1e-4 s
+WINDOW, SLOW = 30, 1e-3
+
+
+def _slower_than_rk45(model: OverdampedChain, lam_m: float) -> Callable[[OdeSolver], bool]:
+    times: list[float] = []
+
+    def slow(solver: OdeSolver) -> bool:
+        times.append(solver.t)
+        if len(times) <= WINDOW or len(times) % 5:
+            return False
+        k, _ = model.slopes(solver.y + lam_m)
+        fastest = model.eps0 * float(np.abs(k).max())
+        mean_step = (times[-1] - times[-1 - WINDOW]) / WINDOW
+        return fastest > 0.0 and mean_step * fastest < SLOW * 3.3
+
+    return slow
+
 
 def solve_overdamped(
     chain: Chain,
     *,
+    method: str = "auto",
     rtol: float = DEFAULT_RTOL,
     atol: float | None = None,
     watch: Watch | None = None,
 ) -> tuple[Integration, Array, Array]:
-    """Integrate the overdamped chain with RK45 from the same start as the inertial one.
+    """Integrate the overdamped chain from the same start as the inertial one.
 
-    Returns the solver's outcome, the stretches and the strain rates (NaN where the
-    balance has none); :func:`muscle_core.results.simulate` checks the options and
-    wraps these in a SimulationResult. ``watch`` (the run's budget) counts RK45's
-    accepted steps. ``atol`` (on the deviations l_i - lambda_M) defaults to
-    :func:`default_atol`.
+    ``method``: ``"rk45"``, ``"bdf"`` (scipy's, with :meth:`OverdampedChain.jacobian`)
+    or ``"auto"``: BDF where RK45 would need more than STIFF_STEPS steps for stability
+    alone at the start, else RK45. Returns the solver's outcome, the stretches and the
+    strain rates (NaN where the balance has none); :func:`muscle_core.results.simulate`
+    checks the options and wraps these in a SimulationResult. ``watch`` (the run's
+    budget) counts the accepted steps. ``atol`` (on the deviations l_i - lambda_M)
+    defaults to :func:`default_atol`.
     """
-    from scipy.integrate import RK45
+    from scipy.integrate import BDF, RK45
 
     model = OverdampedChain(chain)
     t_eval = np.linspace(0.0, chain.t_end, chain.frames)
@@ -133,17 +205,29 @@ def solve_overdamped(
     atol = default_atol(chain, rtol) if atol is None else atol
     watch = watch if watch is not None else Watch()
     start = time.perf_counter()
+    solver: BDF | RK45 | None = None
+    auto, jac_evals = method == "auto", 0
     try:
         model.rates(lam0)  # refuse a start the balance cannot hold
-        solver = RK45(
-            lambda t, d: model.rhs(t, d + lam_m),
-            0.0,
-            lam0 - lam_m,
-            chain.t_end,
-            rtol=rtol,
-            atol=atol,
-        )
-        t, dev, status, msg = step_through(solver, t_eval, watch)
+        if method == "auto":
+            stiff = model.stability_steps(lam0, chain.t_end) > STIFF_STEPS
+            method = "bdf" if stiff else "rk45"
+        fun = lambda t, d: model.rhs(t, d + lam_m)  # noqa: E731
+        if method == "rk45":
+            solver = RK45(fun, 0.0, lam0 - lam_m, chain.t_end, rtol=rtol, atol=atol)
+            t, dev, status, msg = step_through(solver, t_eval, watch)
+        else:
+            jac = lambda t, d: model.jacobian(t, d + lam_m)  # noqa: E731
+            solver = BDF(fun, 0.0, lam0 - lam_m, chain.t_end, rtol=rtol, atol=atol, jac=jac)
+            slow = _slower_than_rk45(model, lam_m) if auto else None
+            t, dev, status, msg = step_through(solver, t_eval, watch, slow)
+            if auto and status == Status.FAILED:  # RK45 from where BDF got, for the rest
+                bdf = solver
+                rest = np.concatenate(([bdf.t], t_eval[t.size :]))
+                solver = RK45(fun, bdf.t, bdf.y, chain.t_end, rtol=rtol, atol=atol)
+                t2, dev2, status, msg = step_through(solver, rest, watch)
+                t, dev = np.concatenate((t, t2[1:])), np.concatenate((dev, dev2[1:]))
+                method, jac_evals = "bdf+rk45", bdf.njev
         lam = dev + lam_m
     except ValueError as exc:
         t, lam, status, msg = t_eval[:1], lam0[None, :], Status.FAILED, str(exc)
@@ -157,5 +241,9 @@ def solve_overdamped(
                 rate[j] = model.rates(lam[j])[0]
         except ValueError:  # a frame the balance cannot hold keeps NaN from there on
             pass
-    run = Integration(t, lam, status, msg, "rk45-overdamped", watch.steps, model.n_rhs, 0, wall)
+    if isinstance(solver, BDF):
+        jac_evals = solver.njev
+    run = Integration(
+        t, lam, status, msg, f"{method}-overdamped", watch.steps, model.n_rhs, jac_evals, wall
+    )
     return run, lam, rate

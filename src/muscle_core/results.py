@@ -162,9 +162,10 @@ def simulate(
         isometric chain with the sfu curves and numba: faster for small chains),
         ``"auto"`` (rodas3 up to N = 25 where it applies, else cvode), or scipy's
         ``"bdf"``, ``"radau"`` or ``"lsoda"``, each with the same analytic Jacobian
-        (benchmarks/solvers.py compares them). The overdamped
-        model is not stiff: ``"rk45"``, its default and only method. Another method is
-        refused (ValueError naming the choices).
+        (benchmarks/solvers.py compares them). For the overdamped
+        model ``"auto"`` (the default: RK45, or BDF with the exact Jacobian where a
+        stiff base material makes RK45 slow; overdamped.py), ``"rk45"`` or ``"bdf"``.
+        Another method is refused (ValueError naming the choices).
     rtol : relative tolerance in (0, 1); default 1e-4 (inertial), 1e-6 (overdamped).
     atol : absolute tolerance (> 0) on the integrated state. The default scales with
         rtol and the perturbation amplitude a, so that small perturbations are solved
@@ -208,7 +209,7 @@ def simulate(
         kernels.warm(rodas3=wants_rodas3(method, 2 * (chain.segments - 1)))
     watch = Watch(max_steps, wall_time, cancel)  # the wall time counts from here
     if chain.model == "overdamped":
-        run, lam, rate = solve_overdamped(chain, rtol=rtol, atol=atol, watch=watch)
+        run, lam, rate = solve_overdamped(chain, method=method, rtol=rtol, atol=atol, watch=watch)
         floor = overdamped_atol(chain, rtol) if atol is None else atol
     else:
         run, lam, rate = solve_inertial(chain, method=method, rtol=rtol, atol=atol, watch=watch)

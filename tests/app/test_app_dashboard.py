@@ -115,8 +115,8 @@ def test_segments_change_resizes_chain_and_spectrum(dashboard):
 
 
 def test_the_overdamped_model_shows_its_own_run(dashboard):
-    # the overdamped chain has one method (rk45): the dashboard's choice for the
-    # inertial chain ("auto") must not be asked of it
+    # the overdamped chain has methods of its own: the dashboard's choice for the
+    # inertial chain ("auto": Rodas3 or CVODE) must not be asked of it
     dashboard.chain.param.update(model="overdamped", lambda_m=1.15)
     assert dashboard.current.error is None, dashboard.current.error
     assert "Could not compute" not in (dashboard.messages.object or "")
