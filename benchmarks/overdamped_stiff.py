@@ -1,10 +1,12 @@
 """The overdamped chain far from the paper's muscle: ``method="auto"`` (RK45, or BDF with
-the exact Jacobian where a stiff base material needs it) against plain RK45, the method
-it had before, in the same run.
+the exact Jacobian where a stiff base material needs it) against plain RK45 (the method
+it had before) and the naive peer (scipy's Radau with its finite-difference Jacobian on
+the same right-hand side), in the same run.
 
-Each setting runs once per method with the same wall-time budget; the table gives the
-time to t_end = 6 s, or how far the run got within the budget, and where both reached
-t_end the largest stretch difference between them.
+Each setting runs once per method (a run lasts up to the budget, so no medians) with
+the same wall-time budget; the table gives the time to t_end = 6 s, or how far the run
+got within the budget, and where auto and RK45 both reached t_end the largest stretch
+difference between them.
 
     python benchmarks/overdamped_stiff.py                 # N = 17, 20 s budget
     python benchmarks/overdamped_stiff.py --budget 5      # a quicker look
@@ -20,15 +22,37 @@ from _common import limit_blas_threads, load_average, machine_info, table, write
 limit_blas_threads()
 
 import numpy as np  # noqa: E402
+from scipy.integrate import Radau  # noqa: E402
 
 from muscle_core import Chain, Muscle, simulate  # noqa: E402
+from muscle_core.integrate import step_through  # noqa: E402
+from muscle_core.overdamped import DEFAULT_RTOL, OverdampedChain, default_atol  # noqa: E402
+from muscle_core.runcontrol import Status, Watch  # noqa: E402
 
+HEADERS = ["muscle", "rk45", "", "auto", "chose", "naive Radau", "auto - rk45"]
 SETTINGS: list[dict[str, object]] = [
     {"chi_bm": 0.0},  # the paper's muscle
     *({"chi_bm": x, "kappa_ratio": k} for x in (0.01, 0.05, 0.3) for k in (100.0, 1000.0, 1e4)),
     {"chi_bm": 0.05, "kappa_ratio": 1000.0, "curves": "degroote2016"},
     {"chi_bm": 0.05, "kappa_ratio": 1000.0, "curves": "thelen2003"},
 ]
+
+
+def naive(chain: Chain, budget: float) -> tuple[bool, float, float]:
+    """Radau with scipy's finite-difference Jacobian: (reached t_end, t reached, seconds)."""
+    model, lam_m = OverdampedChain(chain), chain.lambda_m
+    t_eval = np.linspace(0.0, chain.t_end, chain.frames)
+    start = time.perf_counter()
+    solver = Radau(
+        lambda t, d: model.rhs(t, d + lam_m),
+        0.0,
+        chain.initial_stretch() - lam_m,
+        chain.t_end,
+        rtol=DEFAULT_RTOL,
+        atol=default_atol(chain, DEFAULT_RTOL),
+    )
+    t, _, status, _ = step_through(solver, t_eval, Watch(10**9, budget, None))
+    return status == Status.REACHED_END, float(t[-1]), time.perf_counter() - start
 
 
 def main() -> None:
@@ -45,6 +69,7 @@ def main() -> None:
             start = time.perf_counter()
             res = simulate(chain, method=method, wall_time=a.budget)
             got[method] = (res, time.perf_counter() - start)
+        ok, t_naive, wall_naive = naive(chain, a.budget)
         diff = None
         if all(r.success for r, _ in got.values()):
             diff = float(np.abs(got["rk45"][0].stretch - got["auto"][0].stretch).max())
@@ -61,12 +86,14 @@ def main() -> None:
             }
             cells.append(f"{wall:.1f} s" if res.success else f"t = {res.t[-1]:.3g} s")
             cells.append(res.method.removesuffix("-overdamped"))
+        record["naive_radau_fd"] = {"success": ok, "t_reached": t_naive, "wall_seconds": wall_naive}
+        cells.append(f"{wall_naive:.1f} s" if ok else f"t = {t_naive:.3g} s")
         cells.append("-" if diff is None else f"{diff:.1e}")
         rows.append(cells)
         records.append(record)
-        print(table(["muscle", "rk45", "", "auto", "chose", "max diff"], rows[-1:]), flush=True)
+        print(table(HEADERS, rows[-1:]), flush=True)
     print()
-    print(table(["muscle", "rk45", "", "auto", "chose", "max diff"], rows))
+    print(table(HEADERS, rows))
     path = write_json(
         a.out,
         {
