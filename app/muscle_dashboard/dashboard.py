@@ -573,6 +573,9 @@ class Dashboard:
                 # not a refused value ("Not applied:"): these settings were applied
                 self.show_messages([f"these settings: {out.error}"], heading="Could not compute:")
                 return
+            # a message about an earlier run is stale beside this one (a refusal of a
+            # typed value stays until dismissed)
+            self.messages.clear_about_runs()
             self.force_length.update(out.force_length)
             self.spectrum.update(out.spectrum)
             if out.result is not self.current.result:

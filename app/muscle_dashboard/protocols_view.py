@@ -369,7 +369,9 @@ class ProtocolsView:
             self.request()
             return
         self.busy.visible = False
-        self.messages.show([f"protocol run failed: {type(exc).__name__}: {exc}"])
+        self.messages.show(
+            [f"protocol run failed: {type(exc).__name__}: {exc}"], heading="Could not compute:"
+        )
 
     def _show(self, out: ProtocolOutcome) -> None:
         """Show one outcome (on the event loop; only the newest request's)."""
@@ -377,8 +379,12 @@ class ProtocolsView:
             self.busy.visible = False
             if out.error or out.result is None or out.summary is None:
                 self.measures.text = measures_html(out) if out.error else self.measures.text
-                self.messages.show([f"could not run this protocol: {out.error or 'no result'}"])
+                self.messages.show(
+                    [f"could not run this protocol: {out.error or 'no result'}"],
+                    heading="Could not compute:",
+                )
                 return
+            self.messages.clear_about_runs()  # about an earlier run
             self.current = out
             for view, data in (
                 (self.force, out.force),

@@ -224,6 +224,10 @@ class StatusView:
         return self.div
 
 
+#: the headings of messages about a run, not about an input
+RUN_HEADINGS = ("Run failed:", "Run stopped:", "Could not compute:")
+
+
 class Messages:
     """Refusals and failures, above the views, until dismissed."""
 
@@ -243,6 +247,7 @@ class Messages:
         self.dismiss = Button(label="Dismiss", button_type="light", width=110)
         self.dismiss.on_event("button_click", self.clear)
         self.row = Row(self.div, self.dismiss, visible=False, sizing_mode="stretch_width")
+        self.heading = ""
 
     @property
     def visible(self) -> bool:
@@ -257,11 +262,19 @@ class Messages:
             return
         body = "<br>".join(html.escape(line) for line in lines)
         self.div.text = f"<b>{heading}</b> {body}"
+        self.heading = heading
         self.row.visible = True
 
     def clear(self, *_: Any) -> None:
         self.row.visible = False
         self.div.text = ""
+        self.heading = ""
+
+    def clear_about_runs(self) -> None:
+        """Clear a message about an earlier run (RUN_HEADINGS), as a newer one is shown;
+        a refusal of a typed value stays until dismissed."""
+        if self.visible and self.heading in RUN_HEADINGS:
+            self.clear()
 
     def models(self) -> Row:
         return self.row

@@ -155,6 +155,24 @@ def test_a_run_the_solver_cannot_start_is_called_failed_and_says_why(dashboard):
     assert "FAILED" in dashboard.status.object and "grows" not in dashboard.status.object
 
 
+def test_a_message_about_an_earlier_run_goes_when_the_next_run_is_shown(dashboard):
+    with dashboard.hold():
+        dashboard.muscle.chi_bm = 1.0
+        dashboard.chain.model = "overdamped"
+    assert dashboard.messages.object.startswith("<b>Run failed:</b>")
+    with dashboard.hold():
+        dashboard.muscle.chi_bm = 0.0015
+        dashboard.chain.model = "inertial"
+    assert dashboard.verdict == "stable"
+    assert not dashboard.messages.visible  # the failure was of the run before
+    # a refusal of a typed value is about the input: it stays through the next run
+    dashboard.controls.segments.box.value = 5000
+    dashboard.chain.lambda_m = 1.2
+    assert dashboard.current.snapshot.lambda_m == 1.2
+    assert dashboard.messages.visible
+    assert dashboard.messages.object.startswith("<b>Not applied:</b>")
+
+
 def test_player_moves_chain_marker_and_readout(dashboard):
     dashboard.chain.lambda_m = 1.15
     result = dashboard.current.result

@@ -221,6 +221,16 @@ def test_a_run_over_the_budget_stops_and_gives_the_cli_command(dashboard, monkey
     assert exp.start == mine.start
 
 
+def test_a_stopped_run_s_message_goes_with_the_next_run(dashboard, monkeypatch):
+    monkeypatch.setattr(runner, "BUDGET", RunBudget(seconds=60.0, steps=300))
+    view = _open(dashboard)
+    assert view.current.stopped and STOPPED in html.unescape(view.messages.object)
+    monkeypatch.setattr(runner, "BUDGET", RunBudget(seconds=60.0, steps=20_000))
+    _control(view, "segments")._set(12)
+    assert not view.current.stopped
+    assert not view.messages.visible
+
+
 class _DyingWorkers:
     """Stands in for the worker processes: each call's future is finished by the test."""
 
