@@ -239,8 +239,8 @@ def _rest_acceleration(exp: Experiment) -> np.ndarray:
 @pytest.mark.parametrize("chi_bm", [0.0, 0.01])
 @pytest.mark.parametrize("lambda_m", [0.8, 1.0, 1.15, 1.4])
 def test_a_relaxed_heterogeneous_chain_starts_at_rest(curves, chi_bm, lambda_m):
-    # optimal lengths 0.23-1.54 (seed 6 at CoV 0.3): at the uniform stretch the short
-    # segment's passive force would be up to 1e9 F0
+    # optimal lengths 0.48-1.36 (seed 6, strengths drawn first): at the uniform stretch
+    # the shortest segment's passive force would be up to 5.6e4 F0 (Thelen's)
     het = draw(20, length_cov=0.3, strength_cov=0.1, seed=6)
     mu = Muscle(curves=curves, chi_bm=chi_bm)
     exp = Experiment(isometric(lambda_m), mu, 20, het, perturbation=0.0)
@@ -281,6 +281,18 @@ def test_where_the_passive_curve_is_slack_the_rest_state_is_the_nearest_to_unifo
     assert qp.success
     np.testing.assert_allclose(lam, qp.x, atol=1e-7)
     assert np.all(lam <= r + 1e-12)  # every segment slack: no passive force
+
+
+def test_a_start_within_round_off_of_the_slack_stretch_keeps_the_chains_length():
+    # lambda_M one ulp below mean(r): x = N lambda / sum r is just under the slack
+    # stretch 1, and round-off can leave no level below every cap
+    het = draw(20, length_cov=0.3, seed=11)
+    lam = float(np.nextafter(sum(het.optimal_length) / 20, 0.0))
+    exp = Experiment(isometric(lam), Muscle(curves="thelen2003"), 20, het, perturbation=0.0)
+    stretch = lam + np.diff(np.concatenate(([0.0], exp.initial_displacement(), [0.0])))
+    assert stretch.sum() == pytest.approx(20 * lam, rel=1e-12)
+    np.testing.assert_allclose(stretch, np.array(het.optimal_length) * lam * 20 / sum(
+        het.optimal_length), rtol=1e-12)  # fmt: skip
 
 
 def test_below_every_optimal_length_the_uniform_chain_is_at_rest_and_kept():

@@ -95,6 +95,25 @@ def test_the_overdamped_jacobian_is_the_finite_difference_jacobian(chain, size):
     np.testing.assert_allclose(jac, fd, atol=1e-5 * np.abs(jac).max())
 
 
+def test_the_jacobian_is_the_finite_difference_one_where_segments_sit_at_f_v_s_ends():
+    from muscle_core.overdamped import OverdampedChain
+
+    chain = _stiff(segments=6)
+    model = OverdampedChain(chain)
+    lam = chain.lambda_m + 4e-5 * np.sin(np.arange(6))  # one segment at an end of F_V
+    lam += chain.lambda_m - lam.mean()
+    moves = model.slopes(lam)[1] > 0
+    assert moves.sum() == 5
+    jac = model.jacobian(0.0, lam)
+    h = 1e-9
+    fd = np.column_stack(
+        [(model.rhs(0.0, lam + h * d) - model.rhs(0.0, lam - h * d)) / (2 * h) for d in np.eye(6)]
+    )
+    np.testing.assert_allclose(jac, fd, atol=1e-6 * np.abs(jac).max())
+    # its rate is fixed, and it takes no part in the balance
+    assert not np.any(jac[~moves]) and not np.any(jac[:, ~moves])
+
+
 def test_bdf_agrees_with_rk45_where_the_base_material_is_stiff():
     chain = _stiff(segments=4, t_end=0.03, frames=11)
     rk45, bdf = simulate(chain, method="rk45"), simulate(chain, method="bdf")

@@ -411,7 +411,9 @@ class Dashboard:
         assert self._map is not None
         self._map_loading(False)
         self._map_key = None  # the next request tries again
-        self.show_messages([f"could not compute the stability map: {type(exc).__name__}: {exc}"])
+        self.show_messages(
+            [f"the stability map: {type(exc).__name__}: {exc}"], heading="Could not compute:"
+        )
 
     def pick(self, lambda_m: float, chi_bm: float) -> None:
         """Set lambda_M and chi_BM (a click on the map), rounded to the sliders' steps."""
@@ -512,7 +514,9 @@ class Dashboard:
     def _failed(self, exc: Exception) -> None:
         """A callback of this page failed: logged, and said on the page."""
         log.exception("dashboard update failed")
-        self.show_messages([f"update failed: {type(exc).__name__}: {exc}"])
+        self.show_messages(
+            [f"update failed: {type(exc).__name__}: {exc}"], heading="Could not compute:"
+        )
 
     def _set_busy(self, rid: int) -> None:
         if self._loop is not None:

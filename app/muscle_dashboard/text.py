@@ -107,8 +107,9 @@ the chain) and the activation <i>a</i>(<i>t</i>). Segment <i>i</i> has its own s
 drawn with the given coefficients of variation (the seed fixes the draw). The titin
 element adds <i>a</i> {_v("k", "T")}(<i>λ</i> &minus; <i>λ</i>*)/<i>r</i> to each segment's
 force, <i>λ</i>* its stretch when activation rose (Rode et al. 2009). The relaxed muscle starts
-at rest (Segments start: rest), so segments of different optimal lengths start at one
-<i>λ</i>/{_v("r", "i")}; "uniform" starts them all at {_v("λ", "M")}(0), which is not at rest.
+at rest (Segments start: rest): where the passive force is taut, segments of different
+optimal lengths start at one <i>λ</i>/{_v("r", "i")}. "uniform" starts them all at
+{_v("λ", "M")}(0), which is not at rest.
 The muscle is the one of the other tabs (curves, {_CHI}, activation level, …).
 """
 

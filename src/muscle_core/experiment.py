@@ -144,13 +144,14 @@ class Experiment:
         ``"rest"``: the muscle is relaxed and at rest before t = 0 (a = 0, no titin
         bound), so its segments start where their passive forces balance
         (:meth:`SegmentForce.rest_stretches`). That is the uniform stretch unless their
-        optimal lengths differ; then every segment starts at one l~ (or nearly, where
-        slack), and optimal lengths alone are no inhomogeneity once it is active.
+        optimal lengths differ. Then, where the passive curve is taut, every segment
+        starts at one l~, and optimal lengths alone are no inhomogeneity once it is
+        active; where it is slack, the start is the chain nearest the uniform one.
 
         ``"uniform"``: every segment at lambda_M(0), l~_i = lambda_M(0) / r_i, an
         initial inhomogeneity of the segments' own stretches (Heidlauf et al. 2017's
         initial half-sarcomere lengths), and not at rest: at length CoV 0.3 some draws
-        start a segment at l~ = 8-10 under 1e19-1e24 F0 of De Groote's or Thelen's
+        start a segment at l~ = 8-10 under 1e19-1e30 F0 of De Groote's or Thelen's
         passive force, which no solver gets past.
         """
         lam0 = self.protocol.lambda_start

@@ -147,13 +147,17 @@ class OverdampedChain:
         jac[np.diag_indices(k.size)] -= k
         return self.eps0 * jac
 
-    def stability_steps(self, lam: Array, t_end: float) -> float:
-        """RK45 steps that stability alone would need over t_end: eps0 max|k_i| t_end /
-        3.3, eps0 max|k_i| estimating the fastest rate (the spectral radius of
-        :meth:`jacobian`; near the uniform chain at chi_BM = 0.05, kappa/sigma0 = 1000, N =
-        4: 18,383 against 18,382 1/s; at the paper's muscle, N = 17: 1.405 against 1.405)."""
+    def fastest_rate(self, lam: Array) -> float:
+        """eps0 max|k_i|, 1/s: the spectral radius of :meth:`jacobian`, about (near the
+        uniform chain at chi_BM = 0.05, kappa/sigma0 = 1000, N = 4: 18,383 against
+        18,382 1/s; at the paper's muscle, N = 17: 1.405 against 1.405)."""
         k, _ = self.slopes(lam)
-        return float(self.eps0 * np.abs(k).max() * t_end / 3.3)
+        return self.eps0 * float(np.abs(k).max())
+
+    def stability_steps(self, lam: Array, t_end: float) -> float:
+        """RK45 steps that stability alone would need over t_end: its stable steps are
+        at most 3.3 / :meth:`fastest_rate`."""
+        return self.fastest_rate(lam) * t_end / 3.3
 
 
 #: "auto" leaves BDF for RK45 when BDF fails, or when its last WINDOW steps were on
@@ -170,8 +174,7 @@ def _slower_than_rk45(model: OverdampedChain, lam_m: float) -> Callable[[OdeSolv
         times.append(solver.t)
         if len(times) <= WINDOW or len(times) % 5:
             return False
-        k, _ = model.slopes(solver.y + lam_m)
-        fastest = model.eps0 * float(np.abs(k).max())
+        fastest = model.fastest_rate(solver.y + lam_m)
         mean_step = (times[-1] - times[-1 - WINDOW]) / WINDOW
         return fastest > 0.0 and mean_step * fastest < SLOW * 3.3
 
@@ -198,6 +201,8 @@ def solve_overdamped(
     """
     from scipy.integrate import BDF, RK45
 
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {', '.join(METHODS)}; got {method!r}")
     model = OverdampedChain(chain)
     t_eval = np.linspace(0.0, chain.t_end, chain.frames)
     lam0 = chain.initial_stretch()
@@ -207,11 +212,11 @@ def solve_overdamped(
     start = time.perf_counter()
     solver: BDF | RK45 | None = None
     auto, jac_evals = method == "auto", 0
+    if auto:
+        stiff = model.stability_steps(lam0, chain.t_end) > STIFF_STEPS
+        method = "bdf" if stiff else "rk45"
     try:
         model.rates(lam0)  # refuse a start the balance cannot hold
-        if method == "auto":
-            stiff = model.stability_steps(lam0, chain.t_end) > STIFF_STEPS
-            method = "bdf" if stiff else "rk45"
         fun = lambda t, d: model.rhs(t, d + lam_m)  # noqa: E731
         if method == "rk45":
             solver = RK45(fun, 0.0, lam0 - lam_m, chain.t_end, rtol=rtol, atol=atol)

@@ -114,7 +114,7 @@ class SegmentForce:
         equal tensions mean equal l~_i, so l_i = r_i x with x = N lambda_m / sum r_i.
         Where G is flat (F_P = 0 up to its slack stretch x_s, and chi = 0), every chain
         with all l~_i <= x_s is at rest; this takes the one nearest the uniform chain,
-        l_i = min(c, r_i x_s) with sum l_i = N lambda_m. It is the uniform chain
+        l_i = min(level, r_i x_s) with sum l_i = N lambda_m. It is the uniform chain
         wherever that is at rest, and the two cases meet at x = x_s.
         """
         n = self.inv_r.size
@@ -126,14 +126,16 @@ class SegmentForce:
         slack = self.passive.slack
         if self.chi or slack is None or x >= slack:
             return r * x
-        # water-filling: the level c where sum_i min(c, cap_i) = total; below the k-th
+        # water-filling: the level where sum_i min(level, cap_i) = total; below the k-th
         # smallest cap, the k smaller ones are full and the others share the rest
         cap = r * slack
         srt = np.sort(cap)
         full = np.concatenate(([0.0], np.cumsum(srt)[:-1]))
         level = (total - full) / (n - np.arange(n))
-        k = int(np.argmax(level <= srt))
-        return np.minimum(level[k], cap)
+        fits = level <= srt
+        if not fits.any():  # x within round-off of x_s: every segment at its cap
+            return r * x
+        return np.minimum(level[int(np.argmax(fits))], cap)
 
     def unloaded(self, lam: Array, a: float, attached: Array | None) -> Array:
         """(1 - chi) F_P + F_T: the titin-borne passive force, which (T1) assumes >= 0."""
