@@ -76,10 +76,12 @@ class Curve(ABC):
 
 
 class ForceVelocityCurve(Curve):
-    """A force-velocity multiplier F_V(e), strictly increasing on ``[e_min, e_max]``.
+    """A force-velocity multiplier F_V(e), increasing on ``[e_min, e_max]``.
 
     Outside that interval the curve is flat (or unbounded, for De Groote), so
-    :meth:`inverse` clamps to it.
+    :meth:`inverse` clamps to it. The sfu curve's last cubic peaks just before e_max
+    (1.5950562 at e = 0.7197, then 1.5950466 at 0.75): for a force in that 1e-5 the
+    inverse returns one of two roots.
     """
 
     e_min: float = -1.0
