@@ -2,6 +2,7 @@
 
     .venv/bin/python benchmarks/classroom.py                      # everything, ~15 min
     .venv/bin/python benchmarks/classroom.py --apps new --class-size 60
+    .venv/bin/python benchmarks/classroom.py --apps new new:2 --only class   # two processes
     .venv/bin/python benchmarks/classroom.py --only pages updates --pages 8
 
 Servers. Each app is served by the lab image's own command (``deploy/entrypoint.py
@@ -13,6 +14,12 @@ Servers. Each app is served by the lab image's own command (``deploy/entrypoint.
 * ``new``: this checkout's ``app/``;
 * ``minimal``: the smallest Panel page (``classroom_minimal_app.py``: one slider, one
   Bokeh line), the floor of what a page and an update cost.
+
+``new:2`` (or ``old:2``) is the same app served as the image serves it with
+``PANEL_NUM_PROCS=2``: the entry point runs two single-process servers behind nginx,
+each browser kept on one by a route cookie, which the client carries as a browser
+does; ``new:2x1`` gives each of them one compute worker (``MUSCLE_DASHBOARD_PROCESSES=1``).
+Its CPU and memory are those of the whole tree (servers, workers, nginx).
 
 Client. :class:`LightSession` speaks the Bokeh server protocol over a websocket as
 BokehJS does (GET the page, take the session token, open ``/ws``, PULL-DOC, announce
@@ -120,10 +127,16 @@ class Server:
     """One app served by the image's command on a free loopback port."""
 
     def __init__(
-        self, name: str, app: Path, pythonpath: Path | None = None, deploy: Path | None = None
+        self,
+        name: str,
+        app: Path,
+        pythonpath: Path | None = None,
+        deploy: Path | None = None,
+        procs: int = 1,
     ) -> None:
         self.name = name
         self.app = app
+        self.procs = procs
         self.port = free_port()
         self.app_path = "/" + (app.stem if app.is_file() else app.name)
         df = read_dockerfile()
@@ -137,13 +150,16 @@ class Server:
                 # the entry point makes one when it runs the server; --print-command
                 # leaves secrets out
                 "BOKEH_SECRET_KEY": secrets.token_urlsafe(32),
+                # > 1: that many single-process servers behind nginx, each browser kept
+                # on one of them by a route cookie (deploy/lab_supervisor.py)
+                "PANEL_NUM_PROCS": str(procs),
             },
         )
         if pythonpath is not None:
             self.env["PYTHONPATH"] = str(pythonpath)
         deploy = deploy if deploy is not None else REPO / "deploy"
         self.deploy = deploy
-        argv = json.loads(
+        printed = json.loads(
             subprocess.run(
                 [sys.executable, str(deploy / "entrypoint.py"), "--print-command"],
                 env=self.env,
@@ -151,11 +167,18 @@ class Server:
                 text=True,
                 check=True,
             ).stdout
-        )["argv"]
+        )
         app_dir = str(deploy.parent / "app")
-        self.argv = [str(app) if a == app_dir else a for a in argv]
-        # as the entry point does: the PANEL_ settings it turned into flags are dropped
-        self.env = {k: v for k, v in self.env.items() if not k.startswith("PANEL_")}
+        if procs > 1:
+            # the entry point itself, as the image runs it (PID 1: the servers and nginx
+            # under deploy/lab_supervisor.py); it serves the app beside its deploy/
+            if len(printed["servers"]) != procs or app.resolve() != Path(app_dir).resolve():
+                raise ValueError(f"{name}: {procs} processes serve {app_dir} only")
+            self.argv = [sys.executable, str(deploy / "entrypoint.py")]
+        else:
+            self.argv = [str(app) if a == app_dir else a for a in printed["argv"]]
+            # as the entry point does: the PANEL_ settings it turned into flags are dropped
+            self.env = {k: v for k, v in self.env.items() if not k.startswith("PANEL_")}
         self.proc: subprocess.Popen[bytes] | None = None
         self._log = tempfile.NamedTemporaryFile(prefix=f"classroom-{name}-", suffix=".log")
 
@@ -221,6 +244,12 @@ class Server:
                     split[min(k, 1)] += t.user + t.system
         return split[0], split[1]
 
+    def backends(self) -> list[psutil.Process]:
+        """The processes that build pages: the server, or the supervisor's servers."""
+        if self.procs == 1:
+            return [self.ps]
+        return [p for p in self.ps.children() if any("lab_serve.py" in a for a in p.cmdline())]
+
     def _processes(self) -> list[psutil.Process]:
         try:
             return [self.ps, *self.ps.children(recursive=True)]
@@ -250,12 +279,37 @@ class Server:
                 return best
 
 
+def _workers(proc: psutil.Process) -> list[psutil.Process]:
+    """The dashboard's compute workers among ``proc``'s children (spawned by
+    multiprocessing; its liveness gate and resource tracker are children too)."""
+    found = []
+    for child in proc.children():
+        with contextlib.suppress(psutil.Error):
+            if any("spawn_main" in a for a in child.cmdline()):
+                found.append(child)
+    return found
+
+
+async def warm_up(server: Server, tries: int = 32) -> None:
+    """A page on each of the server's processes, so that the class finds every one with
+    its compute workers started. Behind nginx a page lands on a process by its route
+    cookie, a new random one each time: pages until every process has its workers."""
+    for _ in range(tries):
+        warm = LightSession(server.base, server.app_path)
+        await warm.open()
+        await warm.close()
+        if all(_workers(proc) for proc in server.backends()):
+            return
+    raise RuntimeError(f"{server.name}: {tries} pages did not reach every process")
+
+
 def export_old_app(ref: str, into: Path) -> Path:
     """``git archive REF app src deploy`` into ``into``; returns it (app/, src/ and the lab
     server's deploy/ inside: the old app is served by its own lab server)."""
     archive = subprocess.run(
         ["git", "archive", ref, "app", "src", "deploy"], cwd=REPO, capture_output=True, check=True
     ).stdout
+    into.mkdir(parents=True, exist_ok=True)
     subprocess.run(["tar", "-x", "-C", str(into)], input=archive, check=True)
     return into
 
@@ -331,9 +385,15 @@ class LightSession:
         token = _TOKEN.search(page.body.decode("utf-8", "replace"))
         if token is None:
             raise RuntimeError("no session token in the page")
+        # as a browser does: the page's cookies go with its websocket (behind the lab's
+        # nginx, the route cookie keeps both on one process)
+        cookies = "; ".join(c.split(";", 1)[0] for c in page.headers.get_list("Set-Cookie"))
         ws = "ws" + self.base[4:] + self.app_path + "/ws"
         self._ws = await websocket_connect(
-            HTTPRequest(ws, request_timeout=timeout), subprotocols=["bokeh", token[1]]
+            HTTPRequest(
+                ws, request_timeout=timeout, headers={"Cookie": cookies} if cookies else None
+            ),
+            subprotocols=["bokeh", token[1]],
         )
         # as browsers do: a Bokeh message is three frames, and with Nagle's algorithm the
         # second waits for the server's delayed acknowledgement (40 ms on Linux) of the first
@@ -670,6 +730,7 @@ async def scenario_class(
     rss0, c0 = server.rss(), server.cpu()
     t0 = time.perf_counter()
     opened: list[float] = []
+    timeline: list[tuple[float, float]] = []  # (arrival, seconds to interactive)
     failures: list[str] = []
     updates: list[tuple[float, Update]] = []
     liveness: list[float] = []
@@ -705,6 +766,7 @@ async def scenario_class(
                 all_open.set()
             return
         opened.append(s.open_seconds or float("nan"))
+        timeline.append((float(arrivals[k]), s.open_seconds or float("nan")))
         if len(opened) == size:
             all_open.set()
         span = (0.0, 2.0) if server.name == "minimal" else None
@@ -741,6 +803,10 @@ async def scenario_class(
         "open_failures": failures[:5],
         "page_interactive_s": stats(good),
         "pages_within_3s": sum(1 for x in good if x <= 3.0),
+        "slowest_pages": [
+            {"arrived_s": _r(t, 2), "interactive_s": _r(x, 3)}
+            for t, x in sorted(timeline, key=lambda p: -p[1] if p[1] == p[1] else 0.0)[:5]
+        ],
         "updates_during_arrivals": stats(during),
         "updates_after": stats(later),
         "updates_unanswered": unanswered,
@@ -750,6 +816,7 @@ async def scenario_class(
         "rss_per_session_MB": _r((rss_open - rss0) / MB / size, 2),
         "server_cpu_s": _r(cpu, 1),
         "server_cpu_percent": _r(100 * cpu / (time.perf_counter() - t0), 1),
+        "processes": server.procs,
     }
 
 
@@ -792,15 +859,22 @@ async def run(a: argparse.Namespace) -> dict[str, Any]:
     tmp = tempfile.TemporaryDirectory(prefix="classroom-old-")
     servers: dict[str, Server] = {}
     for name in a.apps:
-        if name == "old":
-            old = export_old_app(a.old_ref, Path(tmp.name))
-            servers[name] = Server(
-                "old", old / "app", pythonpath=old / "src", deploy=old / "deploy"
-            )
-        elif name == "new":
-            servers[name] = Server("new", REPO / "app")
-        elif name == "minimal":
-            servers[name] = Server("minimal", MINIMAL_APP)
+        # "new:2": served by two processes behind nginx (PANEL_NUM_PROCS=2); "new:2x1":
+        # with one compute worker each (MUSCLE_DASHBOARD_PROCESSES=1)
+        m = re.fullmatch(r"(old|new|minimal)(?::(\d+)(?:x(\d+))?)?", name)
+        if m is None:
+            raise SystemExit(f"--apps: {name!r} is not old, new or minimal[:PROCS[xWORKERS]]")
+        kind, procs, workers = m[1], int(m[2] or 1), m[3]
+        if kind == "old":
+            old = export_old_app(a.old_ref, Path(tmp.name) / name.replace(":", "-"))
+            srv = Server(name, old / "app", old / "src", old / "deploy", procs)
+        elif kind == "new":
+            srv = Server(name, REPO / "app", procs=procs)
+        else:
+            srv = Server(name, MINIMAL_APP, procs=procs)
+        if workers is not None:
+            srv.env["MUSCLE_DASHBOARD_PROCESSES"] = workers
+        servers[name] = srv
     doc: dict[str, Any] = {
         "command": "python benchmarks/classroom.py " + " ".join(sys.argv[1:]),
         "old_ref": subprocess.run(
@@ -825,9 +899,12 @@ async def run(a: argparse.Namespace) -> dict[str, Any]:
                 if scenario not in a.only:
                     continue
                 path = srv.env.get("PYTHONPATH")
+                workers = srv.env.get("MUSCLE_DASHBOARD_PROCESSES")
                 srv = servers[name] = Server(
-                    srv.name, srv.app, Path(path) if path else None, deploy=srv.deploy
+                    srv.name, srv.app, Path(path) if path else None, srv.deploy, srv.procs
                 )
+                if workers is not None:
+                    srv.env["MUSCLE_DASHBOARD_PROCESSES"] = workers
                 srv.start()
                 log(f"{name}: {scenario}")
                 if scenario == "updates":
@@ -837,9 +914,7 @@ async def run(a: argparse.Namespace) -> dict[str, Any]:
                         srv, a.rate_sessions, a.rate_seconds, a.seed, scenario == "rate_fresh"
                     )
                 else:
-                    warm = LightSession(srv.base, srv.app_path)
-                    await warm.open()
-                    await warm.close()
+                    await warm_up(srv)
                     res["class"] = await scenario_class(
                         srv, a.class_size, a.arrival_seconds, a.after_seconds, a.seed
                     )
