@@ -180,6 +180,7 @@ class Server:
             # as the entry point does: the PANEL_ settings it turned into flags are dropped
             self.env = {k: v for k, v in self.env.items() if not k.startswith("PANEL_")}
         self.proc: subprocess.Popen[bytes] | None = None
+        self._backends: list[psutil.Process] = []
         self._log = tempfile.NamedTemporaryFile(prefix=f"classroom-{name}-", suffix=".log")
 
     @property
@@ -231,24 +232,31 @@ class Server:
         return sum(self.cpu_split())
 
     def cpu_split(self) -> tuple[float, float]:
-        """CPU seconds so far of (the server process, its worker processes)."""
+        """CPU seconds so far of (the server processes, the rest: compute workers, and
+        with several processes the supervisor and nginx)."""
         split = [0.0, 0.0]
-        for k, proc in enumerate(self._processes()):
+        servers = {p.pid for p in self.backends()}
+        for proc in self._processes():
+            k = 0 if proc.pid in servers else 1
             try:
                 for task in os.scandir(f"/proc/{proc.pid}/task"):
                     with open(f"{task.path}/schedstat") as fh:
-                        split[min(k, 1)] += int(fh.read().split()[0]) / 1e9
+                        split[k] += int(fh.read().split()[0]) / 1e9
             except OSError:
                 with contextlib.suppress(psutil.NoSuchProcess):
                     t = proc.cpu_times()
-                    split[min(k, 1)] += t.user + t.system
+                    split[k] += t.user + t.system
         return split[0], split[1]
 
     def backends(self) -> list[psutil.Process]:
         """The processes that build pages: the server, or the supervisor's servers."""
         if self.procs == 1:
             return [self.ps]
-        return [p for p in self.ps.children() if any("lab_serve.py" in a for a in p.cmdline())]
+        if len(self._backends) != self.procs:
+            self._backends = [
+                p for p in self.ps.children() if any("lab_serve.py" in a for a in p.cmdline())
+            ]
+        return self._backends
 
     def _processes(self) -> list[psutil.Process]:
         try:
@@ -298,7 +306,7 @@ async def warm_up(server: Server, tries: int = 32) -> None:
         warm = LightSession(server.base, server.app_path)
         await warm.open()
         await warm.close()
-        if all(_workers(proc) for proc in server.backends()):
+        if server.procs == 1 or all(_workers(proc) for proc in server.backends()):
             return
     raise RuntimeError(f"{server.name}: {tries} pages did not reach every process")
 

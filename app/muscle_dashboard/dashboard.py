@@ -50,7 +50,18 @@ from .runner import (
     is_cached,
 )
 from .status import COMPUTING, headline, status_html
-from .views import ChainView, FigureView, MapView, Messages, StatusView, TrajectoryView
+from .views import (
+    NOT_APPLIED,
+    NOT_COMPUTED,
+    RUN_FAILED,
+    RUN_STOPPED,
+    ChainView,
+    FigureView,
+    MapView,
+    Messages,
+    StatusView,
+    TrajectoryView,
+)
 
 __all__ = ["Dashboard"]
 
@@ -412,7 +423,7 @@ class Dashboard:
         self._map_loading(False)
         self._map_key = None  # the next request tries again
         self.show_messages(
-            [f"the stability map: {type(exc).__name__}: {exc}"], heading="Could not compute:"
+            [f"the stability map: {type(exc).__name__}: {exc}"], heading=NOT_COMPUTED
         )
 
     def pick(self, lambda_m: float, chi_bm: float) -> None:
@@ -514,9 +525,7 @@ class Dashboard:
     def _failed(self, exc: Exception) -> None:
         """A callback of this page failed: logged, and said on the page."""
         log.exception("dashboard update failed")
-        self.show_messages(
-            [f"update failed: {type(exc).__name__}: {exc}"], heading="Could not compute:"
-        )
+        self.show_messages([f"update failed: {type(exc).__name__}: {exc}"], heading=NOT_COMPUTED)
 
     def _set_busy(self, rid: int) -> None:
         if self._loop is not None:
@@ -575,7 +584,7 @@ class Dashboard:
             self.controls.refresh_stale()  # the controls' echo of the settings, in this message
             if out.error or out.result is None:
                 # not a refused value ("Not applied:"): these settings were applied
-                self.show_messages([f"these settings: {out.error}"], heading="Could not compute:")
+                self.show_messages([f"these settings: {out.error}"], heading=NOT_COMPUTED)
                 return
             # a message about an earlier run is stale beside this one (a refusal of a
             # typed value stays until dismissed)
@@ -598,9 +607,9 @@ class Dashboard:
                 # recalculation it causes), and the release or its answer writes it
                 self._write_url()
             if out.stopped:
-                self.show_messages([out.stopped_text], heading="Run stopped:")
+                self.show_messages([out.stopped_text], heading=RUN_STOPPED)
             elif out.verdict is not None and out.verdict.state == "failed":
-                self.show_messages([out.result.message], heading="Run failed:")
+                self.show_messages([out.result.message], heading=RUN_FAILED)
         finally:
             if not self.scheduler.busy:
                 self.spinner.visible = False
@@ -660,7 +669,7 @@ class Dashboard:
             if self._paper is not None:
                 self._paper.open_figure(figure)
 
-    def show_messages(self, lines: list[str], heading: str = "Not applied:") -> None:
+    def show_messages(self, lines: list[str], heading: str = NOT_APPLIED) -> None:
         self.messages.show(lines, heading)
 
     def clear_messages(self, *_: Any) -> None:

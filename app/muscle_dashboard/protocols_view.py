@@ -57,7 +57,7 @@ from .protocol_runs import (
     titin_map,
 )
 from .runner import MUSCLE_FIELDS, STOPPED
-from .views import FigureView, Messages, explain
+from .views import NOT_COMPUTED, RUN_STOPPED, FigureView, Messages, explain
 
 if TYPE_CHECKING:
     from .dashboard import Dashboard
@@ -370,7 +370,7 @@ class ProtocolsView:
             return
         self.busy.visible = False
         self.messages.show(
-            [f"protocol run failed: {type(exc).__name__}: {exc}"], heading="Could not compute:"
+            [f"protocol run failed: {type(exc).__name__}: {exc}"], heading=NOT_COMPUTED
         )
 
     def _show(self, out: ProtocolOutcome) -> None:
@@ -381,7 +381,7 @@ class ProtocolsView:
                 self.measures.text = measures_html(out) if out.error else self.measures.text
                 self.messages.show(
                     [f"could not run this protocol: {out.error or 'no result'}"],
-                    heading="Could not compute:",
+                    heading=NOT_COMPUTED,
                 )
                 return
             self.messages.clear_about_runs()  # about an earlier run
@@ -395,7 +395,7 @@ class ProtocolsView:
                 view.update(data)
             self.measures.text = measures_html(out)
             if out.stopped:
-                self.messages.show([stopped_text(out.request)], heading="Run stopped:")
+                self.messages.show([stopped_text(out.request)], heading=RUN_STOPPED)
 
     # ---- the tab ----------------------------------------------------------------------------
     def models(self) -> Column:

@@ -224,8 +224,13 @@ class StatusView:
         return self.div
 
 
-#: the headings of messages about a run, not about an input
-RUN_HEADINGS = ("Run failed:", "Run stopped:", "Could not compute:")
+#: A message's heading. A refusal of a typed value stays until dismissed; the others
+#: are about a run (RUN_HEADINGS) and go when a newer run is shown.
+NOT_APPLIED = "Not applied:"
+RUN_FAILED = "Run failed:"
+RUN_STOPPED = "Run stopped:"
+NOT_COMPUTED = "Could not compute:"
+RUN_HEADINGS = (RUN_FAILED, RUN_STOPPED, NOT_COMPUTED)
 
 
 class Messages:
@@ -257,7 +262,7 @@ class Messages:
     def object(self) -> str:
         return self.div.text
 
-    def show(self, lines: list[str], heading: str = "Not applied:") -> None:
+    def show(self, lines: list[str], heading: str = NOT_APPLIED) -> None:
         if not lines:
             return
         body = "<br>".join(html.escape(line) for line in lines)
