@@ -25,7 +25,7 @@ RUN /opt/venv/bin/pip install --prefer-binary -c requirements.lock ".[app]" \
 FROM ${PYTHON_IMAGE}
 # nginx: with PANEL_NUM_PROCS > 1 the entry point runs that many single-process servers
 # behind it, each browser kept on one of them (deploy/lab_supervisor.py); for a class,
-# PANEL_NUM_PROCS=0 (one per core: README, "A class on a 2-core server"). Debian's
+# one per core given to the container (README, "A class on a 2-core server"). Debian's
 # security updates replace the package version, so it is not pinned.
 # hadolint ignore=DL3008
 RUN apt-get update \

@@ -19,7 +19,8 @@ Servers. Each app is served by the lab image's own command (``deploy/entrypoint.
 ``PANEL_NUM_PROCS=2``: the entry point runs two single-process servers behind nginx,
 each browser kept on one by a route cookie, which the client carries as a browser
 does; ``new:2x1`` gives each of them one compute worker (``MUSCLE_DASHBOARD_PROCESSES=1``).
-Its CPU and memory are those of the whole tree (servers, workers, nginx).
+Its CPU and memory are those of the whole tree (servers, workers, nginx); in the CPU
+split of a move, the supervisor and nginx count with the workers.
 
 Client. :class:`LightSession` speaks the Bokeh server protocol over a websocket as
 BokehJS does (GET the page, take the session token, open ``/ws``, PULL-DOC, announce
@@ -253,9 +254,12 @@ class Server:
         if self.procs == 1:
             return [self.ps]
         if len(self._backends) != self.procs:
-            self._backends = [
-                p for p in self.ps.children() if any("lab_serve.py" in a for a in p.cmdline())
-            ]
+            found = []
+            for child in self.ps.children():
+                with contextlib.suppress(psutil.Error):  # e.g. an nginx worker ending
+                    if any("lab_serve.py" in a for a in child.cmdline()):
+                        found.append(child)
+            self._backends = found
         return self._backends
 
     def _processes(self) -> list[psutil.Process]:
@@ -302,13 +306,18 @@ async def warm_up(server: Server, tries: int = 32) -> None:
     """A page on each of the server's processes, so that the class finds every one with
     its compute workers started. Behind nginx a page lands on a process by its route
     cookie, a new random one each time: pages until every process has its workers."""
+    raw = server.env.get("MUSCLE_DASHBOARD_PROCESSES", "").strip()
+    expected = int(raw) if raw else (2 if len(os.sched_getaffinity(0)) >= 2 else 1)
     for _ in range(tries):
         warm = LightSession(server.base, server.app_path)
         await warm.open()
         await warm.close()
-        if server.procs == 1 or all(_workers(proc) for proc in server.backends()):
-            return
-    raise RuntimeError(f"{server.name}: {tries} pages did not reach every process")
+        if server.procs == 1 or all(len(_workers(proc)) >= expected for proc in server.backends()):
+            break
+    else:
+        raise RuntimeError(f"{server.name}: {tries} pages did not reach every process")
+    await asyncio.sleep(1.0)
+    server.idle_rate()  # until the workers' start (imports, a first run) is over
 
 
 def export_old_app(ref: str, into: Path) -> Path:
@@ -567,8 +576,7 @@ async def scenario_pages(servers: list[Server], pages: int, quiet: float) -> dic
     """Page opens interleaved across the servers, after one warm-up page each."""
     idle = {}
     for srv in servers:
-        await measure_page(srv, 0.0, quiet)  # first page: imports, caches
-        await asyncio.sleep(1.0)
+        await warm_up(srv)  # first pages: imports, caches, every process's workers
         idle[srv.name] = srv.idle_rate()
     rows: dict[str, list[dict[str, Any]]] = {s.name: [] for s in servers}
     for _ in range(pages):
@@ -873,6 +881,8 @@ async def run(a: argparse.Namespace) -> dict[str, Any]:
         if m is None:
             raise SystemExit(f"--apps: {name!r} is not old, new or minimal[:PROCS[xWORKERS]]")
         kind, procs, workers = m[1], int(m[2] or 1), m[3]
+        if procs < 1 or (kind == "minimal" and procs > 1):
+            raise SystemExit(f"--apps: {name!r}: PROCS >= 1, and the minimal page has one")
         if kind == "old":
             old = export_old_app(a.old_ref, Path(tmp.name) / name.replace(":", "-"))
             srv = Server(name, old / "app", old / "src", old / "deploy", procs)
@@ -914,6 +924,8 @@ async def run(a: argparse.Namespace) -> dict[str, Any]:
                 if workers is not None:
                     srv.env["MUSCLE_DASHBOARD_PROCESSES"] = workers
                 srv.start()
+                if srv.procs > 1 and scenario != "class":
+                    await warm_up(srv)  # the class warms up itself, below
                 log(f"{name}: {scenario}")
                 if scenario == "updates":
                     res["updates"] = await scenario_updates(srv, a.moves, a.seed)

@@ -1,7 +1,8 @@
 """The overdamped chain far from the paper's muscle: ``method="auto"`` (RK45, or BDF with
 the exact Jacobian where a stiff base material needs it) against plain RK45 (the method
 it had before) and the naive peer (scipy's Radau with its finite-difference Jacobian on
-the same right-hand side), in the same run.
+the same right-hand side, with numpy's balance rather than the compiled one), in the same
+run.
 
 Each setting runs once per method (a run lasts up to the budget, so no medians) with
 the same wall-time budget; the table gives the time to t_end = 6 s, or how far the run
@@ -39,8 +40,10 @@ SETTINGS: list[dict[str, object]] = [
 
 
 def naive(chain: Chain, budget: float) -> tuple[bool, float, float]:
-    """Radau with scipy's finite-difference Jacobian: (reached t_end, t reached, seconds)."""
+    """Radau with scipy's finite-difference Jacobian on numpy's balance (as a researcher
+    writes it first: not the compiled one), (reached t_end, t reached, seconds)."""
     model, lam_m = OverdampedChain(chain), chain.lambda_m
+    model._balance = None  # numpy's OverdampedChain.rates
     t_eval = np.linspace(0.0, chain.t_end, chain.frames)
     start = time.perf_counter()
     solver = Radau(

@@ -36,7 +36,7 @@ def main() -> int:
 
     runs = []
     with event.install_recorder("numba:compile") as recorder:
-        kernels.warm()  # what a compute worker process does first
+        kernels.warm(balance=True)  # what a compute worker process does first
         for chi_bm in (0.0, 0.001):
             for segments in (17, 200):
                 result = simulate(

@@ -1,11 +1,19 @@
 """Curve families against published values, sympy and finite differences."""
 
+import math
 import warnings
 
 import numpy as np
 import pytest
 
-from muscle_core.curves import FAMILIES, PiecewisePolynomial, get_family
+from muscle_core.curves import (
+    FAMILIES,
+    DeGroote2016ForceVelocity,
+    PiecewisePolynomial,
+    SFUForceVelocity,
+    Thelen2003ForceVelocity,
+    get_family,
+)
 
 # Published in reference/curves.json (flexodeal.cc notes), independent of this code.
 SFU_PEAK, SFU_PEAK_AT, SFU_FA1 = 0.9984, 0.9772, 0.9941
@@ -96,11 +104,36 @@ def test_force_velocity_inverse(name):
 @pytest.mark.parametrize("name", list(FAMILIES))
 def test_force_velocity_inverse_beyond_the_curve_is_its_end_without_overflow(name):
     fv = FAMILIES[name].velocity
-    lo, hi = sorted([fv.e_min, fv.e_max], key=lambda e: float(fv(e)))
+    lo, hi = sorted([fv.e_min, fv.e_top], key=lambda e: float(fv(e)))
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # an overflow inside would raise here
         e = fv.inverse(np.array([-1e300, -1e6, 1e6, 1e300]))
     np.testing.assert_allclose(e, [lo, lo, hi, hi], rtol=0, atol=1e-12)
+
+
+def test_sfu_force_velocity_top_is_the_last_cubics_maximum():
+    # the stationary points of the last cubic, a (x - 0.05)^3 + b (x - 0.05)^2 + c (x -
+    # 0.05) + d on [0.05, 0.75], by the quadratic formula: the smaller is its maximum
+    fv = SFUForceVelocity()
+    a, b, c, _ = fv.piecewise.coeffs[4]
+    disc = math.sqrt(4 * b * b - 12 * a * c)
+    top = 0.05 + (-2 * b - disc) / (6 * a)
+    assert 0.05 < top < fv.e_max
+    assert fv.e_top == pytest.approx(top, abs=1e-12)
+    assert float(fv(fv.e_top)) > float(fv(fv.e_max))  # the published curve dips after it
+    for family in (DeGroote2016ForceVelocity(), Thelen2003ForceVelocity()):
+        assert family.e_top == family.e_max  # increasing to the end
+
+
+@pytest.mark.parametrize("name", list(FAMILIES))
+def test_force_velocity_inverse_is_nondecreasing_and_exact_up_to_the_top(name):
+    fv = FAMILIES[name].velocity
+    top = float(fv(fv.e_top))
+    y = np.linspace(float(fv(fv.e_min)), top + 0.01, 20_001)
+    e = fv.inverse(y)
+    assert np.all(np.diff(e) >= 0.0)  # no jump back: sfu's dip is not inverted
+    assert e.max() == pytest.approx(fv.e_top, abs=1e-12)
+    np.testing.assert_allclose(fv(e), np.minimum(y, top), rtol=0, atol=1e-12)
 
 
 def test_piecewise_polynomial_against_numpy_polyval():

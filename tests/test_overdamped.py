@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from muscle_core import Chain, Muscle, simulate
+from muscle_core import Chain, Muscle, kernels, simulate
 from muscle_core.stability import Verdict, verdict
 
 
@@ -138,13 +138,39 @@ def test_auto_takes_bdf_for_a_stiff_chain_and_rk45_at_the_papers_muscle():
 
 
 def test_auto_leaves_bdf_for_rk45_where_the_rates_switch():
-    # chi_BM = 0.02, kappa/sigma0 = 100: most segments start at an end of F_V, BDF's
-    # steps fall to ~1e-9 s at t = 2.9e-4 s, and RK45 takes over from there
+    # Thelen's curves, chi_BM = 0.005, kappa/sigma0 = 100: stiff enough for BDF, whose
+    # steps then collapse where segments cross the kink of F_V at e = 0, and RK45 takes
+    # over (with the sfu curves no such setting is left since F_V's inverse stops at its
+    # first maximum; curves.ForceVelocityCurve.e_top)
     chain = Chain(
-        Muscle(chi_bm=0.02, kappa_ratio=100.0), lambda_m=1.15, model="overdamped",
-        t_end=3.0, frames=11,
+        Muscle(chi_bm=0.005, kappa_ratio=100.0, curves="thelen2003"), lambda_m=1.15,
+        model="overdamped", t_end=0.5, frames=11,
     )  # fmt: skip
     rk45, auto = simulate(chain, method="rk45"), simulate(chain)
     assert rk45.success and auto.success
     assert auto.method == "bdf+rk45-overdamped"
     np.testing.assert_allclose(auto.stretch, rk45.stretch, atol=1e-7)
+
+
+@pytest.mark.skipif(not kernels.enabled(), reason="numba is not available")
+@pytest.mark.parametrize("chi, kappa", [(0.0, 1.0), (0.0015, 1.0), (0.05, 100.0), (0.3, 1000.0)])
+def test_the_compiled_balance_is_numpys(chi, kappa):
+    from muscle_core.overdamped import OverdampedChain
+
+    chain = Chain(Muscle(chi_bm=chi, kappa_ratio=kappa), lambda_m=1.15, model="overdamped")
+    compiled, plain = OverdampedChain(chain), OverdampedChain(chain)
+    assert compiled._balance is not None
+    plain._balance = None
+    rng = np.random.default_rng(7)
+    for k in range(100):  # small and large spreads: stiff chains put segments at F_V's ends
+        lam = 1.15 + rng.normal(0.0, 0.05 if k % 2 else 0.002, chain.segments)
+        plain.tension = compiled.tension
+        e, t = compiled.rates(lam, strict=False)
+        e_np, t_np = plain.rates(lam, strict=False)
+        assert t == pytest.approx(t_np, rel=1e-9, abs=1e-9)
+        np.testing.assert_allclose(e, e_np, rtol=0, atol=1e-9)
+        assert abs(e.sum()) < 1e-12
+    lam = np.full(chain.segments, 1.15)
+    lam[3] = 1.8  # beyond the sfu active curve's range: no strain rate balances it
+    with pytest.raises(ValueError, match=r"segment 4 has l = 1\.8000"):
+        compiled.rates(lam)

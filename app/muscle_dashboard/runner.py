@@ -524,7 +524,7 @@ def worker_start(flags: Any) -> None:
     RUNS.max_bytes = FIGURES.max_bytes = 4 * 2**20
     # a first compute of the defaults: imports, the solver's compiled code and the default
     # muscle's facts, so that a student's first run here does not pay them (0.22 s)
-    kernels.warm()
+    kernels.warm(balance=True)  # and the overdamped model's, which the sidebar offers
     compute(Snapshot.of(0, Muscle(), Chain()))
 
 

@@ -76,12 +76,14 @@ class Curve(ABC):
 
 
 class ForceVelocityCurve(Curve):
-    """A force-velocity multiplier F_V(e), increasing on ``[e_min, e_max]``.
+    """A force-velocity multiplier F_V(e), increasing on ``[e_min, e_top]``.
 
-    Outside that interval the curve is flat (or unbounded, for De Groote), so
-    :meth:`inverse` clamps to it. The sfu curve's last cubic peaks just before e_max
-    (1.5950562 at e = 0.7197, then 1.5950466 at 0.75): for a force in that 1e-5 the
-    inverse returns one of two roots.
+    Outside ``[e_min, e_max]`` the curve is flat (or unbounded, for De Groote). The
+    inverse is taken on the increasing part, up to ``e_top``, the curve's first maximum
+    (e_max where there is none): the sfu curve's last cubic peaks at e_top = 0.7197
+    (1.5950562) and then dips by 1e-5 to 1.5950466 at e_max = 0.75, where the published
+    curve's inverse would have two roots and would jump from e = 0.705 to 0.75 at one
+    force (docs/errata.md).
     """
 
     e_min: float = -1.0
@@ -99,8 +101,27 @@ class ForceVelocityCurve(Curve):
         d = float(self.derivative(0.0))
         return d, d
 
+    @cached_property
+    def e_top(self) -> float:
+        """The curve's first local maximum on ``[e_min, e_max]``, else e_max: where the
+        derivative first turns negative on a grid of 40,001 points, then bisected to
+        round-off."""
+        grid = np.linspace(self.e_min, self.e_max, 40_001)
+        falls = np.flatnonzero(self.derivative(grid) < 0.0)
+        if falls.size == 0:
+            return float(self.e_max)
+        lo, hi = float(grid[falls[0] - 1]), float(grid[falls[0]])
+        while hi - lo > 4.0 * np.finfo(float).eps * max(1.0, abs(hi)):
+            mid = 0.5 * (lo + hi)
+            if float(self.derivative(mid)) < 0.0:
+                hi = mid
+            else:
+                lo = mid
+        return lo
+
     def inverse(self, y: ArrayLike) -> Array:
-        """The strain rate e with F_V(e) = y, clamped to [e_min, e_max].
+        """The strain rate e with F_V(e) = y, clamped to [e_min, e_top] (the curve's
+        increasing part: :attr:`e_top`).
 
         Generic and safeguarded: the bracket is the knot interval whose end values
         enclose y, the start is the secant between them, then Newton steps, replaced by
@@ -108,7 +129,8 @@ class ForceVelocityCurve(Curve):
         closed-form inverse override this.
         """
         y = np.asarray(y, dtype=float)
-        knots = np.array([self.e_min, *self.knots, self.e_max])
+        top = self.e_top
+        knots = np.array([self.e_min, *(k for k in self.knots if k < top), top])
         vals = self(knots)
         y_c = np.clip(y, vals[0], vals[-1])
         k = np.clip(np.searchsorted(vals, y_c), 1, knots.size - 1)

@@ -13,6 +13,9 @@ N = 17, called 20-50 times a run).
 whose sign changes are a muscle's dips (:meth:`~muscle_core.muscle.Muscle.dips`).
 :func:`chain_rodas3` is a whole run in one compiled loop (method "rodas3" of
 :func:`muscle_core.integrate.integrate`; the method is :mod:`.rosenbrock`).
+:func:`overdamped_balance` is the overdamped chain's force balance (its right-hand side:
+N inverses of F_V inside a Newton iteration on the tension), which numpy took 0.8 ms a
+call at N = 17, most of an overdamped run.
 
 F_A's seven sines were most of a compiled evaluation (0.17 us a segment). Here F_A is its
 Taylor polynomial of degree ACTIVE_DEGREE about the centre of each of ACTIVE_INTERVALS
@@ -52,6 +55,7 @@ __all__ = [
     "chain_rodas3",
     "chain_slopes",
     "enabled",
+    "overdamped_balance",
     "rodas3_enabled",
     "static_slope",
     "warm",
@@ -218,6 +222,104 @@ def _static_slope_py(x, out, p, fa, fv, dfv, dfp):  # pragma: no cover - compile
         out[i] = _slopes_at(x[i], 0.0, p, fa, fv, dfv, dfp)[0]
 
 
+def _inverse_velocity_py(y, fv, dfv, knots, kvals):  # pragma: no cover - compiled by numba
+    """The strain rate e with F_V(e) = y, clamped to [e_min, e_top]: the scalar form of
+    :meth:`~muscle_core.curves.ForceVelocityCurve.inverse` (the knot interval whose end
+    values enclose y, the secant start, Newton steps inside the bracket, else bisection).
+    ``knots`` are e_min, the curve's knots below e_top and e_top; ``kvals`` F_V there."""
+    n = knots.size
+    y_c = min(max(y, kvals[0]), kvals[n - 1])
+    k = 0  # numpy's searchsorted (left) of y_c in kvals, then clipped to [1, n - 1]
+    while k < n and kvals[k] < y_c:
+        k += 1
+    k = min(max(k, 1), n - 1)
+    lo, hi = knots[k - 1], knots[k]
+    v_lo, v_hi = kvals[k - 1], kvals[k]
+    x = lo + (y_c - v_lo) / (v_hi - v_lo) * (hi - lo) if v_hi > v_lo else lo
+    eps = 2.220446049250313e-16
+    tol = 4.0 * eps * max(1.0, abs(y_c))
+    for _ in range(100):
+        r = _piece(fv, x) - y_c
+        if abs(r) <= tol or hi - lo <= 4.0 * eps * max(1.0, abs(x)):
+            break
+        if r < 0:
+            lo = x
+        elif r > 0:
+            hi = x
+        df = _piece(dfv, x)
+        step = x - r / df if df != 0.0 else math.nan
+        x = step if lo < step < hi else 0.5 * (lo + hi)
+    return x
+
+
+_inverse_velocity = _inverse_velocity_py  # compiled by _compiled_balance()
+
+
+def _balance_py(lam, e, t0, strict, p, fa, fv, dfv, fp, knots, kvals):  # pragma: no cover
+    """The overdamped chain's force balance at stretches ``lam``: the strain rates into
+    ``e`` and the tension T / F0, returned as (T, -1); or (NaN, i) where ``strict`` and
+    segment i has no active force. The same algorithm as
+    :meth:`~muscle_core.overdamped.OverdampedChain.rates` (its numpy form): every
+    segment carries T = H_i + A_i F_V(e_i) with sum e_i = 0, solved for T by Newton's
+    method inside a bracket, each e_i by :func:`_inverse_velocity_py`."""
+    n = lam.size
+    chi, activation = p[3], p[4]
+    nh_k, nh_mu, nh_la = p[7], p[8], p[9]
+    h = np.empty(n)
+    a = np.empty(n)
+    floor = False
+    for i in range(n):
+        x = lam[i]
+        hh = _piece(fp, x)
+        aa = activation * _active(x, p, fa)[0]
+        if chi != 0.0:
+            nh = 0.0
+            if x >= 1.0:
+                nh = nh_k * (nh_mu * x + (nh_la * math.log(x) - nh_mu) / x)
+            hh = hh * (1.0 - chi) + chi * nh
+            aa *= 1.0 - chi
+        if aa <= 0.0:
+            if strict:
+                return math.nan, i
+            floor = True
+        h[i] = hh
+        a[i] = aa
+    if floor:  # as numpy's path: every A_i raised to 1e-12 once one is not positive
+        for i in range(n):
+            a[i] = max(a[i], 1e-12)
+    lo, hi = math.inf, -math.inf
+    for i in range(n):
+        lo = min(lo, h[i] + a[i] * kvals[0])
+        hi = max(hi, h[i] + a[i] * kvals[kvals.size - 1])
+    t = min(max(t0, lo), hi)
+    tol = 1e-13 * n
+    for _ in range(200):
+        g = 0.0
+        for i in range(n):
+            e[i] = _inverse_velocity((t - h[i]) / a[i], fv, dfv, knots, kvals)
+            g += e[i]
+        if abs(g) <= tol or hi - lo <= 1e-15 * max(1.0, abs(t)):
+            break
+        if g > 0:
+            hi = t
+        else:
+            lo = t
+        slope = 0.0  # dg/dT; a segment on a flat part of F_V does not respond
+        for i in range(n):
+            gain = a[i] * _piece(dfv, e[i])
+            if gain > 1e-9:
+                slope += 1.0 / gain
+        step = t - g / slope if slope > 0 else lo - 1.0
+        t = step if lo < step < hi else 0.5 * (lo + hi)
+    mean = 0.0
+    for i in range(n):
+        mean += e[i]
+    mean /= n
+    for i in range(n):
+        e[i] -= mean  # the last round-off, so that sum(l) stays exact
+    return t, -1
+
+
 # Rodas3's tableau (muscle_core.rosenbrock, whose order conditions the tests check), as
 # constants the compiled loop folds in. Stage 2 has stage 1's argument (A21 = 0: no new
 # f), and the new state is stage 4's argument plus K4 (M = A4 + e4: stiffly accurate),
@@ -374,13 +476,16 @@ def rodas3_enabled() -> bool:
     return _rodas3() is not None
 
 
-def warm(rodas3: bool = True) -> None:
+def warm(rodas3: bool = True, balance: bool = False) -> None:
     """Compile (or load from numba's cache) now, so that a server's first run does not
-    wait for it (:func:`chain_rhs` and :func:`chain_rodas3` do the same on first use);
-    ``rodas3=False``: the other kernels only."""
+    wait for it (:func:`chain_rhs`, :func:`chain_rodas3` and :func:`overdamped_balance`
+    do the same on first use); ``rodas3=False``: without the Rodas3 run; ``balance``:
+    with the overdamped model's balance."""
     _compiled()
     if rodas3:
         _rodas3()
+    if balance:
+        _compiled_balance()
 
 
 @functools.cache
@@ -581,3 +686,65 @@ def static_slope(muscle: Muscle) -> Callable[[ArrayLike], Array] | None:
         return out
 
     return slope
+
+
+@functools.cache
+def _compiled_balance() -> Callable[..., tuple[float, int]] | None:
+    """The overdamped balance kernel, compiled on first use (an inertial run does not
+    need it); None where the kernels are off or numba fails on it (a warning says so)."""
+    if _compiled() is None:
+        return None
+    import numba
+
+    from .muscle import Muscle
+
+    try:
+        try:
+            kernel = _jit_balance(numba, cache=True, nogil=True)
+        except RuntimeError:  # numba found no writable cache directory
+            kernel = _jit_balance(numba, nogil=True)
+        kernel(np.ones(3), np.empty(3), 1.0, True, *_balance_arguments(Muscle()))
+    except Exception as exc:  # a broken numba or LLVM must not stop a run
+        _warn("the overdamped balance", exc, "the numpy path is used")
+        return None
+    return kernel
+
+
+def _jit_balance(numba: Any, **options: bool) -> Callable[..., tuple[float, int]]:
+    """The balance kernel compiled with ``options``, its inlined inverse first."""
+    global _inverse_velocity
+    _inverse_velocity = numba.njit(inline="always", **options)(_inverse_velocity_py)
+    return numba.njit(**options)(_balance_py)  # type: ignore[no-any-return]
+
+
+def _balance_arguments(muscle: Muscle) -> tuple[Array, ...]:
+    """(p, fa, fv, dfv, fp, knots, kvals) of :func:`_balance_py` (sfu curves)."""
+    p, fa, fv, fp = _arguments(muscle, 1.0, 1.0, 1.0)
+    dfv, _dfp = _derivatives(muscle)
+    curve = muscle.family.velocity
+    top = curve.e_top  # the inverse's end, as ForceVelocityCurve.inverse's
+    knots = np.array([curve.e_min, *(k for k in curve.knots if k < top), top])
+    return p, fa, fv, dfv, fp, knots, np.asarray(curve(knots), dtype=float)
+
+
+#: the compiled balance's signature: (l, e, T0, strict) -> (T, segment refused or -1)
+Balance = Callable[[Array, Array, float, bool], tuple[float, int]]
+
+
+def overdamped_balance(muscle: Muscle) -> Balance | None:
+    """``balance(l, e, T0, strict)``: the overdamped chain's strain rates at stretches
+    ``l`` into ``e`` and its tension T / F0, from the guess ``T0``, compiled for this
+    muscle (:func:`_balance_py`); None where :func:`chain_rhs` does not apply. numpy's
+    form, :meth:`~muscle_core.overdamped.OverdampedChain.rates`, calls about 40 numpy
+    functions per Newton round of each of the N inverses."""
+    if not _applies(muscle):
+        return None
+    f = _compiled_balance()
+    if f is None:
+        return None
+    args = _balance_arguments(muscle)
+
+    def balance(lam: Array, e: Array, t0: float, strict: bool) -> tuple[float, int]:
+        return f(lam, e, t0, strict, *args)
+
+    return balance

@@ -7,7 +7,9 @@ makes the strain rates sum to zero:
 
 Given the stretches, each e_i is the inverse force-velocity curve at
 (T/F0 - (1-chi) F_P - chi F_NH) / ((1-chi) a F_A), and T solves sum_i e_i(T) = 0, which
-is monotone in T; a safeguarded Newton iteration finds it. The resulting ODE in l has
+is monotone in T (F_V is inverted on its increasing part: ``ForceVelocityCurve.e_top``);
+a safeguarded Newton iteration finds it, compiled for the sfu curves
+(:func:`muscle_core.kernels.overdamped_balance`). The resulting ODE in l has
 the slow roots -K/c of the damped spectrum as its rates: at the paper's muscle about
 1 1/s, where explicit RK45 takes a few dozen steps. A stiff base material makes them
 fast (chi_BM = 0.05 and kappa/sigma0 = 1000: 1.8e4 1/s; RK45 reached t = 0.33 s of 6 in
@@ -27,6 +29,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
+from . import kernels
 from .chain import Chain
 from .integrate import Integration, step_through
 from .muscle import HillForce
@@ -74,6 +77,8 @@ class OverdampedChain:
         self.hill = HillForce(mu)
         self.tension = float(self.hill.velocity(0.0))  # warm start, in units of F0
         self.n_rhs = 0
+        # the same balance compiled, for the sfu curves (kernels.overdamped_balance)
+        self._balance = kernels.overdamped_balance(mu)
 
     def rates(self, lam: Array, *, strict: bool = True) -> tuple[Array, float]:
         """Strain rates e_i (normalised by eps0) and tension T / F0 at stretches l.
@@ -82,6 +87,14 @@ class OverdampedChain:
         balance does not fix a strain rate; otherwise such a segment moves at the
         curve's extreme rate (only trial stages of the integrator go there).
         """
+        if self._balance is not None:
+            lam = np.ascontiguousarray(lam, dtype=float)
+            e = np.empty_like(lam)
+            t, refused = self._balance(lam, e, self.tension, strict)
+            if refused < 0:
+                self.tension = t
+                return e, t
+            # a segment without active force: numpy's path says which, below
         h, a = self.hill.split(lam)
         if np.any(a <= 0.0):
             if strict:
@@ -93,9 +106,9 @@ class OverdampedChain:
                 )
             a = np.maximum(a, 1e-12)
         fv = self.hill.velocity
-        # below lo every e_i sits at e_min (sum < 0), above hi at e_max (sum > 0)
+        # below lo every e_i sits at e_min (sum < 0), above hi at e_top (sum > 0)
         lo = float(np.min(h + a * fv(fv.e_min)))
-        hi = float(np.max(h + a * fv(fv.e_max)))
+        hi = float(np.max(h + a * fv(fv.e_top)))
         t = min(max(self.tension, lo), hi)
         tol = 1e-13 * lam.size
         for _ in range(200):
@@ -131,7 +144,7 @@ class OverdampedChain:
         e, _ = self.rates(lam, strict=False)
         _, big_k, big_c = self.hill.with_slopes(lam, e)
         fv = self.hill.velocity
-        moves = (big_c > 1e-9) & (e > fv.e_min) & (e < fv.e_max)
+        moves = (big_c > 1e-9) & (e > fv.e_min) & (e < fv.e_top)
         c = np.where(moves, 1.0 / np.where(moves, big_c, 1.0), 0.0)
         return big_k * c, c
 

@@ -120,6 +120,9 @@ def test_3_liveness_answers_within_1_s_while_forty_pages_open_at_once(auth_serve
          "/liveness", str(stop)],
         stdout=subprocess.PIPE, text=True,
     )  # fmt: skip
+    # the pages start once the prober has answered once: a prober still starting (its
+    # imports on a busy machine) would miss the opens it is there to watch
+    first = prober.stdout.readline()
     pages = [threading.Thread(target=open_page) for _ in range(40)]
     for t in pages:
         t.start()
@@ -127,7 +130,7 @@ def test_3_liveness_answers_within_1_s_while_forty_pages_open_at_once(auth_serve
         t.join(280)
     stop.touch()
     out, _ = prober.communicate(timeout=30)
-    probes = [json.loads(line) for line in out.splitlines()]
+    probes = [json.loads(line) for line in [first, *out.splitlines()] if line.strip()]
     assert done == [200] * 40
     slow = [p for p in probes if p["status"] != 200 or p["seconds"] > 1.0]
     assert not slow, f"{len(slow)} of {len(probes)} probes late or failed: {slow[:5]}"

@@ -16,6 +16,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "benchmarks"))
+sys.path.insert(0, str(ROOT / "benchmarks" / "load"))  # harness: the image's command
 import _common  # noqa: E402  (the chromium path and flags, shared with benchmarks/browser.py)
 
 CHROMIUM = Path(_common.CHROMIUM)

@@ -10,16 +10,11 @@ from __future__ import annotations
 
 import re
 import shutil
-import sys
-from pathlib import Path
 
 import pytest
+from harness import LabServer  # benchmarks/load (conftest): the image's command
 from test_ui_browser import open_page, type_into, wait_verdict
 from test_ui_offline import STYLESHEETS, only_the_server
-
-# the image's command, as tests/deploy runs it
-sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks" / "load"))
-from harness import LabServer
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
@@ -63,6 +58,7 @@ def test_the_two_process_image_serves_each_browser_from_one_process(browser):
                 sheets = page.evaluate(STYLESHEETS)
                 assert sheets and all(href.startswith(origin) and ok for href, ok in sheets)
             # each page built once: its websocket reached the process that built its page
+            # (Bokeh logs "Session ... launching" at INFO, the image's log level)
             assert len(re.findall(r"Session \d+ launching", server.log())) == PAGES
     finally:
         for context in contexts:
