@@ -16,6 +16,7 @@ difference between them.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import time
 
 from _common import limit_blas_threads, load_average, machine_info, table, write_json
@@ -25,7 +26,7 @@ limit_blas_threads()
 import numpy as np  # noqa: E402
 from scipy.integrate import Radau  # noqa: E402
 
-from muscle_core import Chain, Muscle, simulate  # noqa: E402
+from muscle_core import Chain, Muscle, kernels, simulate  # noqa: E402
 from muscle_core.integrate import step_through  # noqa: E402
 from muscle_core.overdamped import DEFAULT_RTOL, OverdampedChain, default_atol  # noqa: E402
 from muscle_core.runcontrol import Status, Watch  # noqa: E402
@@ -64,6 +65,10 @@ def main() -> None:
     ap.add_argument("--budget", type=float, default=20.0, help="seconds per run")
     ap.add_argument("--out", default="overdamped_stiff")
     a = ap.parse_args()
+    # the compiled kernels loaded (or compiled) before any run is timed
+    with contextlib.suppress(AttributeError):  # a checkout before the compiled balance
+        kernels.warm(balance=True)
+    kernels.warm()
     rows, records = [], []
     for mu in SETTINGS:
         chain = Chain(Muscle(**mu), segments=a.segments, lambda_m=1.15, model="overdamped")
