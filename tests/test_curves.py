@@ -121,6 +121,9 @@ def test_sfu_force_velocity_top_is_the_last_cubics_maximum():
     assert 0.05 < top < fv.e_max
     assert fv.e_top == pytest.approx(top, abs=1e-12)
     assert float(fv(fv.e_top)) > float(fv(fv.e_max))  # the published curve dips after it
+    # continuous where inverting up to e_max jumped (from e = 0.705 to 0.75 at F_V(e_max))
+    y = float(fv(fv.e_max)) + np.linspace(-1e-7, 1e-7, 1001)
+    assert np.max(np.diff(fv.inverse(y))) < 1e-3
     for family in (DeGroote2016ForceVelocity(), Thelen2003ForceVelocity()):
         assert family.e_top == family.e_max  # increasing to the end
 
