@@ -16,7 +16,6 @@ difference between them.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import time
 
 from _common import limit_blas_threads, load_average, machine_info, table, write_json
@@ -66,7 +65,7 @@ def main() -> None:
     ap.add_argument("--out", default="overdamped_stiff")
     a = ap.parse_args()
     # the compiled kernels loaded (or compiled) before any run is timed
-    with contextlib.suppress(AttributeError):  # a checkout before the compiled balance
+    if hasattr(kernels, "overdamped_balance"):  # a checkout before it: numpy's balance
         kernels.warm(balance=True)
     kernels.warm()
     rows, records = [], []

@@ -3,7 +3,7 @@
 Run when the image is built (Dockerfile). Without it each new container compiled the
 kernels and the compiled Rodas3 at its first run: 19 compilations; this script's whole
 process took 11.3-11.8 s, against 1.5-1.6 s from the cache (three processes each,
-outside Docker). The
+outside Docker; measured before the overdamped balance joined the kernels). The
 runs are the dashboard's (``method="auto"``: the compiled Rodas3 at N = 17, CVODE with
 the compiled right-hand side at N = 200), with and without base material.
 

@@ -139,6 +139,12 @@ def test_force_velocity_inverse_is_nondecreasing_and_exact_up_to_the_top(name):
     np.testing.assert_allclose(fv(e), np.minimum(y, top), rtol=0, atol=1e-12)
 
 
+@pytest.mark.parametrize("name", list(FAMILIES))
+def test_force_velocity_inverse_of_nan_is_nan(name):
+    e = FAMILIES[name].velocity.inverse(np.array([np.nan, 1.0]))
+    assert np.isnan(e[0]) and np.isfinite(e[1])
+
+
 def test_piecewise_polynomial_against_numpy_polyval():
     rng = np.random.default_rng(3)
     breaks = [0.0, 1.0, 2.5]

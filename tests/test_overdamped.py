@@ -162,6 +162,8 @@ def test_the_compiled_balance_is_numpys(chi, kappa):
     assert compiled._balance is not None
     plain._balance = None
     rng = np.random.default_rng(7)
+    # every A_i > 0 here: where one is floored at 1e-12 (non-strict, a trial step past
+    # the active range) round-off in T is multiplied by 1e12 and the two paths part
     for k in range(100):  # small and large spreads: stiff chains put segments at F_V's ends
         lam = 1.15 + rng.normal(0.0, 0.05 if k % 2 else 0.002, chain.segments)
         plain.tension = compiled.tension
@@ -174,3 +176,15 @@ def test_the_compiled_balance_is_numpys(chi, kappa):
     lam[3] = 1.8  # beyond the sfu active curve's range: no strain rate balances it
     with pytest.raises(ValueError, match=r"segment 4 has l = 1\.8000"):
         compiled.rates(lam)
+
+
+def test_a_nan_stretch_gives_nan_rates_and_keeps_the_tension():
+    from muscle_core.overdamped import OverdampedChain
+
+    model = OverdampedChain(Chain(model="overdamped"))
+    lam = np.full(17, 1.15)
+    _, t = model.rates(lam)
+    lam[5] = np.nan  # a failing solver's trial step
+    e, t_nan = model.rates(lam, strict=False)
+    assert np.isnan(e).all() and np.isnan(t_nan)
+    assert model.tension == t  # the next call starts from the last good tension

@@ -77,10 +77,10 @@ CHAIN_FIELDS = tuple(n for n, owner in MODEL_PARAMETERS.items() if owner is Chai
 
 #: what a student sees when a run used up its budget
 STOPPED = "stopped: this setting needs more than the server allows; use the CLI"
-#: ... and after it, for the overdamped model: far from the paper's muscle (elastic forces
-#: that dwarf the active one, segments switching at the ends of F_V) both its solvers
-#: crawl, on the CLI too (README, the solvers), while the inertial chain may take such a
-#: setting in a fraction of a second
+#: ... and after it, for the overdamped model: with De Groote's or Thelen's curves and a
+#: stiff base material (segments switching at their ends of F_V or Thelen's kink) its
+#: solvers crawl, on the CLI too, while the inertial chain took such settings in 0.8-4.4 s
+#: (README, the solver; with the sfu curves every stiff setting there runs in < 0.2 s)
 STOPPED_OVERDAMPED = "the overdamped model is slow here on the CLI too; try the inertial model"
 
 

@@ -110,6 +110,8 @@ class ForceVelocityCurve(Curve):
         falls = np.flatnonzero(self.derivative(grid) < 0.0)
         if falls.size == 0:
             return float(self.e_max)
+        if falls[0] == 0:
+            return float(self.e_min)
         lo, hi = float(grid[falls[0] - 1]), float(grid[falls[0]])
         while hi - lo > 4.0 * np.finfo(float).eps * max(1.0, abs(hi)):
             mid = 0.5 * (lo + hi)
@@ -152,7 +154,7 @@ class ForceVelocityCurve(Curve):
                 step = x - r / df
             newton = np.isfinite(step) & (step > lo) & (step < hi)
             x = np.where(done, x, np.where(newton, step, 0.5 * (lo + hi)))
-        return x
+        return np.where(np.isnan(y), np.nan, x)
 
 
 class PiecewisePolynomial:

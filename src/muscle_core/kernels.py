@@ -45,7 +45,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import rosenbrock
-from .curves import PiecewisePolynomial, SFUActiveForceLength
+from .curves import ForceVelocityCurve, PiecewisePolynomial, SFUActiveForceLength
 
 if TYPE_CHECKING:
     from .muscle import Muscle
@@ -270,6 +270,10 @@ def _balance_py(lam, e, t0, strict, p, fa, fv, dfv, fp, knots, kvals):  # pragma
     floor = False
     for i in range(n):
         x = lam[i]
+        if x != x:  # as numpy's path: no balance, NaN rates (a failing solver's trial)
+            for j in range(n):
+                e[j] = math.nan
+            return math.nan, -1
         hh = _piece(fp, x)
         aa = activation * _active(x, p, fa)[0]
         if chi != 0.0:
@@ -737,7 +741,9 @@ def overdamped_balance(muscle: Muscle) -> Balance | None:
     muscle (:func:`_balance_py`); None where :func:`chain_rhs` does not apply. numpy's
     form, :meth:`~muscle_core.overdamped.OverdampedChain.rates`, calls about 40 numpy
     functions per Newton round of each of the N inverses."""
-    if not _applies(muscle):
+    # the kernel inverts F_V as the generic ForceVelocityCurve.inverse does
+    velocity = type(muscle.family.velocity)
+    if not _applies(muscle) or velocity.inverse is not ForceVelocityCurve.inverse:
         return None
     f = _compiled_balance()
     if f is None:

@@ -88,11 +88,12 @@ class OverdampedChain:
         curve's extreme rate (only trial stages of the integrator go there).
         """
         if self._balance is not None:
-            lam = np.ascontiguousarray(lam, dtype=float)
+            lam = np.array(lam, dtype=float, order="C")  # the one type the kernel is for
             e = np.empty_like(lam)
             t, refused = self._balance(lam, e, self.tension, strict)
             if refused < 0:
-                self.tension = t
+                if np.isfinite(t):
+                    self.tension = t
                 return e, t
             # a segment without active force: numpy's path says which, below
         h, a = self.hill.split(lam)
@@ -127,7 +128,8 @@ class OverdampedChain:
             # Newton inside the bracket, bisection otherwise (rtsafe)
             t = step if lo < step < hi else 0.5 * (lo + hi)
         e -= e.mean()  # the last round-off, so that sum(l) stays exact
-        self.tension = t
+        if np.isfinite(t):  # a NaN stretch (a failing trial step) must not spoil the next
+            self.tension = t
         return e, t
 
     def rhs(self, t: float, lam: Array) -> Array:
@@ -175,8 +177,9 @@ class OverdampedChain:
 
 #: "auto" leaves BDF for RK45 when BDF fails, or when its last WINDOW steps were on
 #: average shorter than SLOW times RK45's stability limit 3.3 / (eps0 max|k_i|) there:
-#: where segments switch at the ends of F_V, BDF's steps can fall to 1e-9 s while RK45
-#: goes on at 1e-4 s
+#: where segments switch at a kink or an end of F_V (Thelen's e = 0; the sfu curve's end
+#: before F_V was inverted only up to its top), BDF's steps fell to 1e-9 s while RK45
+#: went on at 1e-4 s
 WINDOW, SLOW = 30, 1e-3
 
 
