@@ -13,7 +13,8 @@ PANEL_ADDRESS                  address to bind (default 0.0.0.0)
 PANEL_ALLOW_WEBSOCKET_ORIGIN   comma-separated host[:port] list that may open the
                                websocket (default localhost:5006); ``*`` is refused;
                                host:443 also admits the port-less https://host
-PANEL_NUM_PROCS                server processes (default 1; 0 = one per core). More than
+PANEL_NUM_PROCS                server processes (default 1; 0 = one per core the container
+                               may use: usable_cores()). More than
                                one: that many single-process servers on loopback ports
                                behind nginx on PANEL_PORT, each browser kept on one of
                                them (deploy/lab_supervisor.py)
@@ -441,7 +442,7 @@ def main(argv: Sequence[str] | None = None, env: Mapping[str, str] | None = None
         settings = parse_settings(env)
         if not (APP_DIR / "main.py").is_file():
             raise ConfigError(f"no dashboard at {APP_DIR / 'main.py'}")
-        processes = settings.num_procs or os.cpu_count() or 1
+        processes = settings.num_procs or usable_cores()
         if print_only:
             auth_file = "<credentials file>" if settings.basic_auth else None
             if processes == 1:
@@ -469,6 +470,24 @@ def main(argv: Sequence[str] | None = None, env: Mapping[str, str] | None = None
         return _supervised(settings, args, auth_file, env, processes)
     os.execve(cmd[0], cmd, child_environment(env))
     return 0  # not reached: execve replaces this process
+
+
+def usable_cores(cpu_max: str = "/sys/fs/cgroup/cpu.max") -> int:
+    """The cores this process may use: its CPU affinity (``docker run --cpuset-cpus``),
+    capped by its cgroup's CPU quota rounded up (cgroup v2 ``cpu.max``: ``--cpus``);
+    at least 1. ``os.cpu_count()`` counts the host's, whatever the container may use."""
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        cores = os.cpu_count() or 1
+    try:
+        with open(cpu_max, encoding="ascii") as fh:
+            quota, period = fh.read().split()[:2]
+        if quota != "max":
+            cores = min(cores, math.ceil(int(quota) / int(period)))
+    except (OSError, ValueError, ZeroDivisionError):
+        pass  # no cgroup v2 quota here
+    return max(1, cores)
 
 
 def backend_settings(settings: Settings, port: int) -> Settings:

@@ -240,3 +240,18 @@ def test_session_tokens_are_signed_with_a_given_or_a_random_key(entrypoint):
     a = entrypoint.child_environment({})["BOKEH_SECRET_KEY"]
     b = entrypoint.child_environment({})["BOKEH_SECRET_KEY"]
     assert len(a) >= 32 and a != b
+
+
+@pytest.mark.parametrize(
+    "cpu_max, cap",
+    [(None, None), ("max 100000\n", None), ("150000 100000\n", 2), ("50000 100000\n", 1)],
+)
+def test_num_procs_0_counts_the_cores_the_container_may_use(entrypoint, tmp_path, cpu_max, cap):
+    # docker --cpus writes a cgroup v2 quota, --cpuset-cpus the affinity; neither lowers
+    # os.cpu_count()
+    path = tmp_path / "cpu.max"
+    if cpu_max is not None:
+        path.write_text(cpu_max, encoding="ascii")
+    affinity = len(os.sched_getaffinity(0))
+    expected = affinity if cap is None else min(affinity, cap)
+    assert entrypoint.usable_cores(str(path)) == expected
