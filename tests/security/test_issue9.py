@@ -124,17 +124,21 @@ def test_3_liveness_answers_within_1_s_while_forty_pages_open_at_once(auth_serve
     # imports on a busy machine) would miss the opens it is there to watch
     first = prober.stdout.readline()
     pages = [threading.Thread(target=open_page) for _ in range(40)]
+    opened = time.monotonic()
     for t in pages:
         t.start()
     for t in pages:
         t.join(280)
+    window = time.monotonic() - opened
     stop.touch()
     out, _ = prober.communicate(timeout=30)
     probes = [json.loads(line) for line in [first, *out.splitlines()] if line.strip()]
     assert done == [200] * 40
     slow = [p for p in probes if p["status"] != 200 or p["seconds"] > 1.0]
     assert not slow, f"{len(slow)} of {len(probes)} probes late or failed: {slow[:5]}"
-    assert len(probes) >= 8, probes
+    # the probes covered the opens (one every 0.25 s plus its own time; at least half of
+    # them): a fixed count failed whenever the forty opens took under two seconds
+    assert len(probes) >= max(3, window / 0.25 / 2), (window, probes)
     # The probes did meet an event loop blocked for longer than the bar (else this test
     # would prove nothing: the app's own loop could have answered them in time).
     assert max(p["lag"] for p in probes) > 1.0, probes
