@@ -17,6 +17,7 @@ from muscle_core.measurement import GrowthFit
 from muscle_core.stability import StabilityReport
 
 from .runner import Outcome
+from .views import NOT_COMPUTED
 
 __all__ = ["COMPUTING", "headline", "kinked_bounds", "measured_text", "status_html", "why"]
 
@@ -103,7 +104,7 @@ def status_html(out: Outcome, *, server_ms: float | None = None) -> str:
     """The panel for one outcome. ``server_ms``: the whole update, if measured."""
     if out.result is None or out.report is None:
         msg = html.escape(out.error or "no result")
-        return f'<div class="status" data-verdict="error"><b>Could not compute:</b> {msg}</div>'
+        return f'<div class="status" data-verdict="error"><b>{NOT_COMPUTED}</b> {msg}</div>'
     word = headline(out)
     colour = {"splits": _RED, "stable": _GREEN}.get(word, _AMBER)
     rep, v, res = out.report, out.verdict, out.result
