@@ -23,9 +23,10 @@ RUN /opt/venv/bin/pip install --prefer-binary -c requirements.lock ".[app]" \
 
 # ---- runtime: no compilers, no sources, a non-root user
 FROM ${PYTHON_IMAGE}
-# nginx: with PANEL_NUM_PROCS > 1 the entry point runs that many single-process servers
-# behind it, each browser kept on one of them (deploy/lab_supervisor.py); for a class,
-# one per core given to the container (README, "A class on a 2-core server"). Debian's
+# nginx: with more than one process (PANEL_NUM_PROCS > 1, or auto: one per core given
+# to the container; for a class, README "A class on a 2-core server") the entry point
+# runs that many single-process servers behind it, each browser kept on one of them
+# (deploy/lab_supervisor.py). Debian's
 # security updates replace the package version, so it is not pinned.
 # hadolint ignore=DL3008
 RUN apt-get update \

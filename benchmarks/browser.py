@@ -164,6 +164,7 @@ class Server:
                 "PANEL_PORT": str(self.port),
                 "PANEL_ADDRESS": "127.0.0.1",
                 "PANEL_ALLOW_WEBSOCKET_ORIGIN": f"127.0.0.1:{self.port}",
+                "PANEL_NUM_PROCS": "1",  # one server, as the plain mode's
                 **EXTRA_ENV,
             },
         )

@@ -13,11 +13,14 @@ PANEL_ADDRESS                  address to bind (default 0.0.0.0)
 PANEL_ALLOW_WEBSOCKET_ORIGIN   comma-separated host[:port] list that may open the
                                websocket (default localhost:5006); ``*`` is refused;
                                host:443 also admits the port-less https://host
-PANEL_NUM_PROCS                server processes (default 1; 0 = one per core the container
-                               may use: usable_cores()). More than
-                               one: that many single-process servers on loopback ports
-                               behind nginx on PANEL_PORT, each browser kept on one of
-                               them (deploy/lab_supervisor.py)
+PANEL_NUM_PROCS                server processes (default 1); ``auto`` = one per core the
+                               container may use (usable_cores()), at most one per GiB of
+                               the memory it may use beyond 512 MiB (usable_memory()) and
+                               at most 8; 0 = one per usable core; or a number in [1, 64].
+                               For a class, auto (README, Capacity). More than one:
+                               that many single-process servers on loopback ports behind
+                               nginx on PANEL_PORT, each browser kept on one of them
+                               (deploy/lab_supervisor.py)
 PANEL_NUM_THREADS              threads per process that run callbacks (default 4;
                                0 = Python's default pool size; empty = no pool)
 PANEL_SESSION_TOKEN_EXPIRATION seconds a new session token may be used (default 300)
@@ -55,6 +58,7 @@ passes that file's path, which Panel reads at each login.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import errno
 import json
@@ -117,6 +121,15 @@ _HOST = re.compile(
 _UNITS = {"PANEL_OAUTH_EXPIRY": "days", "PANEL_LIVENESS_MAX_LAG": "seconds"}
 _TRUE = ("1", "true", "yes", "on")
 _FALSE = ("0", "false", "no", "off", "")
+# PANEL_NUM_PROCS=auto: a class of 60 on our 2-core machine got its updates during the
+# arrivals within 0.055-0.17 s (p95) with two processes against 0.10-0.38 s with one
+# (README, "A class on a 2-core server"). A server with its two compute workers held
+# 730-850 MiB once it had served pages, and about 3 MB more per session: a GiB each,
+# beyond 512 MiB for nginx and the rest. Past 8, a process adds start-up time and
+# memory, not capacity a class was measured to need.
+PROCESS_MEMORY = 1 << 30
+MEMORY_RESERVE = 512 << 20
+AUTO_MAX_PROCS = 8
 
 
 class ConfigError(ValueError):
@@ -128,7 +141,7 @@ class Settings:
     port: int
     address: str
     origins: tuple[str, ...]
-    num_procs: int
+    num_procs: int | None  # None: auto
     num_threads: int | None
     session_token_expiration: int
     unused_session_lifetime: int
@@ -300,6 +313,15 @@ def check_can_listen(settings: Settings) -> None:
                 ) from err
 
 
+def _num_procs(env: Mapping[str, str]) -> int | None:
+    if _get(env, "PANEL_NUM_PROCS").lower() == "auto":
+        return None
+    try:
+        return _int(env, "PANEL_NUM_PROCS", 0, 64)
+    except ConfigError as err:
+        raise ConfigError(f"{err}, or auto") from None
+
+
 def _positive_float(env: Mapping[str, str], name: str, hi: float) -> float:
     raw = _get(env, name)
     try:
@@ -336,7 +358,7 @@ def parse_settings(env: Mapping[str, str]) -> Settings:
         port=_int(env, "PANEL_PORT", 1, 65535),
         address=_address(env),
         origins=_origins(env),
-        num_procs=_int(env, "PANEL_NUM_PROCS", 0, 64),
+        num_procs=_num_procs(env),
         num_threads=num_threads,
         session_token_expiration=_int(env, "PANEL_SESSION_TOKEN_EXPIRATION", 1),
         unused_session_lifetime=_int(env, "PANEL_UNUSED_SESSION_LIFETIME", 1000),
@@ -442,7 +464,16 @@ def main(argv: Sequence[str] | None = None, env: Mapping[str, str] | None = None
         settings = parse_settings(env)
         if not (APP_DIR / "main.py").is_file():
             raise ConfigError(f"no dashboard at {APP_DIR / 'main.py'}")
-        processes = settings.num_procs or usable_cores()
+        processes, why = process_count(settings)
+        nginx = find_nginx() if processes > 1 else None
+        if processes > 1 and nginx is None:
+            if settings.num_procs is not None and not print_only:
+                raise ConfigError(
+                    f"PANEL_NUM_PROCS={settings.num_procs} starts {processes} servers behind "
+                    "nginx, and nginx is not installed (apt-get install nginx)"
+                )
+            elif settings.num_procs is None:
+                processes, why = 1, f"{why}; nginx is not installed, so one process"
         if print_only:
             auth_file = "<credentials file>" if settings.basic_auth else None
             if processes == 1:
@@ -465,29 +496,98 @@ def main(argv: Sequence[str] | None = None, env: Mapping[str, str] | None = None
     except ConfigError as err:
         print(f"muscle-core lab server: {err}", file=sys.stderr)
         return 2
+    if why:
+        print(f"muscle-core lab server: {why}")
     sys.stdout.flush()
     if processes > 1:
-        return _supervised(settings, args, auth_file, env, processes)
+        assert nginx is not None
+        return _supervised(settings, args, auth_file, env, processes, nginx)
     os.execve(cmd[0], cmd, child_environment(env))
     return 0  # not reached: execve replaces this process
 
 
-def usable_cores(cpu_max: str = "/sys/fs/cgroup/cpu.max") -> int:
+CGROUP_V1_CPU = "/sys/fs/cgroup/cpu"
+CGROUP_V1_MEMORY = "/sys/fs/cgroup/memory/memory.limit_in_bytes"
+
+
+def _read(path: str) -> str | None:
+    try:
+        with open(path, encoding="ascii") as fh:
+            return fh.read().strip()
+    except OSError:
+        return None
+
+
+def usable_cores(cpu_max: str = "/sys/fs/cgroup/cpu.max", cpu_v1: str = CGROUP_V1_CPU) -> int:
     """The cores this process may use: its CPU affinity (``docker run --cpuset-cpus``),
-    capped by its cgroup's CPU quota rounded up (cgroup v2 ``cpu.max``: ``--cpus``);
-    at least 1. ``os.cpu_count()`` counts the host's, whatever the container may use."""
+    capped by its cgroup's CPU quota rounded up (``--cpus``: cgroup v2 ``cpu.max``, or
+    v1 ``cpu.cfs_quota_us`` / ``cpu.cfs_period_us``); at least 1. ``os.cpu_count()``
+    counts the host's, whatever the container may use."""
     try:
         cores = len(os.sched_getaffinity(0))
     except AttributeError:  # not Linux
         cores = os.cpu_count() or 1
+    quota: str | None
+    v2 = _read(cpu_max)
+    if v2 is not None:
+        quota, period = [*v2.split(), "", ""][:2]
+    else:
+        quota = _read(os.path.join(cpu_v1, "cpu.cfs_quota_us"))
+        period = _read(os.path.join(cpu_v1, "cpu.cfs_period_us")) or ""
     try:
-        with open(cpu_max, encoding="ascii") as fh:
-            quota, period = fh.read().split()[:2]
-        if quota != "max":
-            cores = min(cores, math.ceil(int(quota) / int(period)))
-    except (OSError, ValueError, ZeroDivisionError):
-        pass  # no cgroup v2 quota here
+        if quota not in (None, "max", "-1"):
+            cores = min(cores, math.ceil(int(quota) / int(period)))  # type: ignore[arg-type]
+    except (ValueError, ZeroDivisionError):
+        pass  # not a quota
     return max(1, cores)
+
+
+def usable_memory(
+    memory_max: str = "/sys/fs/cgroup/memory.max",
+    meminfo: str = "/proc/meminfo",
+    memory_v1: str = CGROUP_V1_MEMORY,
+) -> int | None:
+    """Bytes this process may still use: the kernel's MemAvailable (a snapshot of the
+    host's), capped by its cgroup's limit (``docker run --memory``: cgroup v2
+    ``memory.max``, or v1 ``memory.limit_in_bytes``, where 2^62 and more means none);
+    None where neither is known."""
+    found: list[int] = []
+    for line in (_read(meminfo) or "").splitlines():
+        if line.startswith("MemAvailable:"):
+            with contextlib.suppress(ValueError, IndexError):
+                found.append(int(line.split()[1]) * 1024)  # kB
+    limit = _read(memory_max)
+    if limit is None:
+        limit = _read(memory_v1)
+    with contextlib.suppress(TypeError, ValueError):
+        if limit != "max" and int(limit) < 1 << 62:  # type: ignore[arg-type]
+            found.append(int(limit))  # type: ignore[arg-type]
+    return min(found) if found else None
+
+
+def process_count(
+    settings: Settings,
+    cpu_max: str = "/sys/fs/cgroup/cpu.max",
+    memory_max: str = "/sys/fs/cgroup/memory.max",
+    meminfo: str = "/proc/meminfo",
+    cgroup_v1: tuple[str, str] = (CGROUP_V1_CPU, CGROUP_V1_MEMORY),
+) -> tuple[int, str]:
+    """How many server processes to start, and why (empty for an explicit number)."""
+    if settings.num_procs:
+        return settings.num_procs, ""
+    cores = usable_cores(cpu_max, cgroup_v1[0])
+    if settings.num_procs == 0:
+        return cores, f"PANEL_NUM_PROCS=0: {cores} usable core(s), {cores} process(es)"
+    memory = usable_memory(memory_max, meminfo, cgroup_v1[1])
+    n = min(cores, AUTO_MAX_PROCS)
+    if memory is not None:
+        n = min(n, (memory - MEMORY_RESERVE) // PROCESS_MEMORY)
+    n = max(1, n)
+    mem = "unknown memory" if memory is None else f"{memory / (1 << 30):.1f} GiB of memory"
+    return n, (
+        f"PANEL_NUM_PROCS=auto: {cores} usable core(s), {mem}, {n} process(es) "
+        f"(one per core, at most one per GiB beyond 512 MiB and {AUTO_MAX_PROCS})"
+    )
 
 
 def backend_settings(settings: Settings, port: int) -> Settings:
@@ -497,19 +597,20 @@ def backend_settings(settings: Settings, port: int) -> Settings:
     )
 
 
+def find_nginx() -> str | None:
+    return shutil.which("nginx") or shutil.which("nginx", path="/usr/sbin:/usr/local/sbin")
+
+
 def _supervised(
-    settings: Settings, args: Sequence[str], auth_file: str | None, env: Mapping[str, str], n: int
+    settings: Settings,
+    args: Sequence[str],
+    auth_file: str | None,
+    env: Mapping[str, str],
+    n: int,
+    nginx: str,
 ) -> int:
     import lab_supervisor  # beside this file; standard library only
 
-    nginx = shutil.which("nginx") or shutil.which("nginx", path="/usr/sbin:/usr/local/sbin")
-    if nginx is None:
-        print(
-            f"muscle-core lab server: PANEL_NUM_PROCS={settings.num_procs} starts {n} servers "
-            "behind nginx, and nginx is not installed (apt-get install nginx)",
-            file=sys.stderr,
-        )
-        return 2
     ports = lab_supervisor.free_loopback_ports(n)
     servers = [build_command(backend_settings(settings, p), args, auth_file) for p in ports]
     return lab_supervisor.supervise(

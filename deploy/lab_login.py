@@ -15,10 +15,10 @@ password on one server:
   out for a delay that doubles (1 s, 2 s, 4 s, ... up to :data:`MAX_DELAY`). A
   locked-out attempt is refused with HTTP 429 and ``Retry-After`` without looking at
   the password, and logged (the first of each lock-out and every hundredth). Each
-  server process keeps its own counts (with ``PANEL_NUM_PROCS`` = N an address gets
-  up to N times the free attempts). A success, or :data:`FORGET_AFTER` seconds without a
-  failure, clears the address. Behind a proxy the address is the one the proxy
-  forwards (``PANEL_USE_XHEADERS=true``).
+  server process keeps its own counts; behind the image's nginx the login form goes
+  by client address, so one process sees all of an address's guesses. A success, or
+  :data:`FORGET_AFTER` seconds without a failure, clears the address. Behind a proxy
+  the address is the one the proxy forwards (``PANEL_USE_XHEADERS=true``).
 
 The password check compares in constant time. The login page shows only its own
 error message (Panel's shows the text of ``?error=``), and the login and logout pages

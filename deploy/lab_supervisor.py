@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import json
 import os
 import re
 import shutil
@@ -35,6 +36,23 @@ from pathlib import Path
 
 STICKY_CONF = Path(__file__).resolve().parent / "nginx" / "muscle-core.conf"
 STOP_SECONDS = 9.0
+
+
+def backends_file(port: int) -> Path:
+    """Where the servers' loopback ports are written for deploy/healthcheck.py, which
+    checks each of them (nginx's route would show it one of them at a time), with the
+    supervisor's pid: a file left by a killed supervisor names a dead one."""
+    return Path(tempfile.gettempdir()) / f"muscle-core-backends-{port}.json"
+
+
+def listed_backends(port: int) -> list[int]:
+    """The loopback ports of a running supervisor on ``port``, else [] (one process)."""
+    try:
+        listed = json.loads(backends_file(port).read_text(encoding="utf-8"))
+        os.kill(int(listed["pid"]), 0)  # alive (signal 0 only checks)
+        return [int(p) for p in listed["ports"]]
+    except (OSError, ValueError, KeyError, TypeError):
+        return []
 
 
 class _Stop(Exception):
@@ -77,9 +95,19 @@ def nginx_config(
         "    real_ip_header X-Forwarded-For;\n"
         "    set_real_ip_from 0.0.0.0/0;\n"
         "    set_real_ip_from ::/0;\n"
+        # the scheme the outer proxy saw (https), not this hop's http
+        "    map $http_x_forwarded_proto $muscle_scheme {\n"
+        "        https https;\n"
+        "        http http;\n"
+        "        default $scheme;\n"
+        "    }\n"
         if forwarded
         else ""
     )
+    if forwarded:
+        site, k = re.subn(r"(X-(?:Forwarded-Proto|Scheme)) \$scheme;", r"\1 $muscle_scheme;", site)
+        if k != 2:
+            raise RuntimeError(f"{STICKY_CONF}: no X-Forwarded-Proto and X-Scheme lines")
     temp = "".join(
         f"    {kind}_temp_path {workdir}/{kind};\n"
         for kind in ("client_body", "proxy", "fastcgi", "uwsgi", "scgi")
@@ -87,11 +115,15 @@ def nginx_config(
     return (
         "daemon off;\n"
         "worker_processes 1;\n"
+        # a websocket holds two connections: nginx's default 1024 would be about 500
+        # tabs, and an outsider's idle sockets would take the rest
+        "worker_rlimit_nofile 40000;\n"
         f"pid {workdir}/nginx.pid;\n"
         "error_log stderr warn;\n"
-        "events { worker_connections 1024; }\n"
+        "events { worker_connections 16384; }\n"
         "http {\n"
         "    access_log off;\n"
+        "    server_tokens off;\n"
         f"{temp}{real_ip}"
         "    client_body_buffer_size 1m;\n"
         "    proxy_max_temp_file_size 0;\n"
@@ -132,6 +164,8 @@ def supervise(
             proc = subprocess.Popen(list(argv), env=dict(env), preexec_fn=_die_with_parent)
             children[proc.pid] = f"server {i + 1} (127.0.0.1:{backends[i]})"
         ended = _wait_listening(backends, children)  # so that nginx's first requests find them
+        listed = backends_file(port)
+        listed.write_text(json.dumps({"pid": os.getpid(), "ports": list(backends)}), "utf-8")
         if ended is None:
             proc = subprocess.Popen(
                 [nginx, "-e", "stderr", "-p", workdir, "-c", str(conf)],
@@ -158,6 +192,7 @@ def supervise(
         status = 1
     _stop(children)
     shutil.rmtree(workdir, ignore_errors=True)
+    backends_file(port).unlink(missing_ok=True)
     return status
 
 

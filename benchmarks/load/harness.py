@@ -218,6 +218,10 @@ class LabServer:
         self.dockerfile = read_dockerfile()
         self.port = free_port()
         overrides = {
+            # one server process (the image's default) unless env asks for more: the
+            # probes and measurements here are of one process (MUSCLE_LAB_NUM_PROCS runs
+            # them against another count, e.g. the security probes against auto)
+            "PANEL_NUM_PROCS": os.environ.get("MUSCLE_LAB_NUM_PROCS", "1"),
             "PANEL_PORT": str(self.port),
             "PANEL_ADDRESS": "127.0.0.1",
             "PANEL_ALLOW_WEBSOCKET_ORIGIN": f"localhost:{self.port},127.0.0.1:{self.port}",

@@ -81,9 +81,8 @@ def test_printed_command_has_the_required_flags_and_no_dev_flags(dockerfile):
     from harness import image_command, image_environment
 
     argv = image_command(dockerfile, [*dockerfile.entrypoint, "--print-command"])
-    out = subprocess.run(
-        argv, env=image_environment(dockerfile), capture_output=True, text=True, timeout=60
-    )
+    env = image_environment(dockerfile, {"PANEL_NUM_PROCS": "1"})  # auto: one per core
+    out = subprocess.run(argv, env=env, capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr
     cmd = json.loads(out.stdout)["argv"]
     assert cmd[1:3] == [str(REPO / "deploy" / "lab_serve.py"), "serve"]

@@ -183,12 +183,15 @@ def test_several_processes_are_several_single_process_servers(entrypoint, capsys
         _cmd(entrypoint, {}, ["--num-procs", "2"])
 
 
-def test_print_command_leaves_secrets_out(entrypoint, capsys):
+@pytest.mark.parametrize("procs", ["1", "3"])
+def test_print_command_leaves_secrets_out(entrypoint, capsys, procs):
     env = {"PANEL_BASIC_AUTH": "Top-Secret", "PANEL_COOKIE_SECRET": SECRET}
-    assert entrypoint.main(["--print-command"], env) == 0
+    assert entrypoint.main(["--print-command"], {**env, "PANEL_NUM_PROCS": procs}) == 0
     out = capsys.readouterr().out
     assert "Top-Secret" not in out and SECRET not in out
-    assert "--basic-auth" in json.loads(out)["argv"]
+    printed = json.loads(out)
+    for argv in printed.get("servers", [printed.get("argv")]):
+        assert "--basic-auth" in argv
 
 
 def test_password_goes_to_a_private_file_not_the_command_line(entrypoint):
@@ -255,3 +258,92 @@ def test_num_procs_0_counts_the_cores_the_container_may_use(entrypoint, tmp_path
     affinity = len(os.sched_getaffinity(0))
     expected = affinity if cap is None else min(affinity, cap)
     assert entrypoint.usable_cores(str(path)) == expected
+
+
+GIB = 1 << 30
+
+
+@pytest.mark.parametrize(
+    "cpu_max, memory_max, available, cap",
+    [
+        (None, None, 24 * GIB, None),  # this machine: the cores decide
+        ("max 100000\n", "max\n", 24 * GIB, None),
+        ("50000 100000\n", None, 24 * GIB, 1),  # --cpus 0.5
+        (None, f"{5 * GIB // 2}\n", 24 * GIB, 2),  # --memory 2.5g: 512 MiB, then a GiB each
+        (None, f"{2 * GIB}\n", 24 * GIB, 1),
+        (None, None, GIB // 2, 1),  # never none
+        (None, None, None, None),  # no meminfo: the cores decide
+    ],
+)
+def test_num_procs_auto_is_one_per_core_and_gib(
+    entrypoint, tmp_path, monkeypatch, cpu_max, memory_max, available, cap
+):
+    monkeypatch.setattr(entrypoint.os, "sched_getaffinity", lambda pid: set(range(16)))
+    cpu, mem, info = tmp_path / "cpu.max", tmp_path / "memory.max", tmp_path / "meminfo"
+    if cpu_max is not None:
+        cpu.write_text(cpu_max, encoding="ascii")
+    if memory_max is not None:
+        mem.write_text(memory_max, encoding="ascii")
+    if available is not None:
+        info.write_text(
+            f"MemTotal: {64 * GIB // 1024} kB\nMemAvailable: {available // 1024} kB\n",
+            encoding="ascii",
+        )
+    none = (str(tmp_path / "no-v1"), str(tmp_path / "no-v1" / "memory.limit_in_bytes"))
+    settings = entrypoint.parse_settings({"PANEL_NUM_PROCS": "auto"})
+    assert settings.num_procs is None
+    assert entrypoint.parse_settings({}).num_procs == 1  # the image's default
+    n, why = entrypoint.process_count(settings, str(cpu), str(mem), str(info), none)
+    assert n == (8 if cap is None else cap)  # 16 cores, at most 8
+    cores = 1 if cpu_max == "50000 100000\n" else 16
+    assert why.startswith(f"PANEL_NUM_PROCS=auto: {cores} usable core(s)")
+    assert why.endswith(f"{n} process(es) (one per core, at most one per GiB beyond 512 MiB and 8)")
+    # an explicit number is taken as it is, with no reason printed
+    three = entrypoint.parse_settings({"PANEL_NUM_PROCS": "3"})
+    assert entrypoint.process_count(three, str(cpu), str(mem), str(info), none) == (3, "")
+
+
+@pytest.mark.parametrize(
+    "quota, period, limit, cap",
+    [
+        ("-1", "100000", str(1 << 63), 8),  # cgroup v1 without limits (2^63 - 4096 in fact)
+        ("150000", "100000", str(1 << 63), 2),  # --cpus 1.5
+        ("-1", "100000", str(3 * GIB), 2),  # --memory 3g
+    ],
+)
+def test_num_procs_auto_reads_cgroup_v1_limits(
+    entrypoint, tmp_path, monkeypatch, quota, period, limit, cap
+):
+    monkeypatch.setattr(entrypoint.os, "sched_getaffinity", lambda pid: set(range(16)))
+    v1_cpu, v1_mem = tmp_path / "cpu", tmp_path / "memory"
+    v1_cpu.mkdir()
+    v1_mem.mkdir()
+    (v1_cpu / "cpu.cfs_quota_us").write_text(quota + "\n", encoding="ascii")
+    (v1_cpu / "cpu.cfs_period_us").write_text(period + "\n", encoding="ascii")
+    (v1_mem / "memory.limit_in_bytes").write_text(limit + "\n", encoding="ascii")
+    info = tmp_path / "meminfo"
+    info.write_text(f"MemAvailable: {64 * GIB // 1024} kB\n", encoding="ascii")
+    missing = str(tmp_path / "no-v2")
+    settings = entrypoint.parse_settings({"PANEL_NUM_PROCS": "auto"})
+    cgroup_v1 = (str(v1_cpu), str(v1_mem / "memory.limit_in_bytes"))
+    n, _ = entrypoint.process_count(settings, missing, missing, str(info), cgroup_v1)
+    assert n == cap
+
+
+def test_num_procs_auto_without_nginx_is_one_process(entrypoint, capsys, monkeypatch):
+    monkeypatch.setattr(entrypoint, "find_nginx", lambda: None)
+    monkeypatch.setattr(entrypoint, "process_count", lambda settings: (2, "auto: 2"))
+    assert entrypoint.main(["--print-command"], {"PANEL_NUM_PROCS": "AUTO"}) == 0
+    assert "argv" in json.loads(capsys.readouterr().out)
+    ran = []
+    monkeypatch.setattr(entrypoint, "check_can_listen", lambda settings: None)
+    monkeypatch.setattr(entrypoint.os, "execve", lambda *a: ran.append(a))
+    assert entrypoint.main([], {"PANEL_NUM_PROCS": "auto"}) == 0
+    assert len(ran) == 1  # one server, run in place
+    assert "auto: 2; nginx is not installed, so one process" in capsys.readouterr().out
+    monkeypatch.setattr(entrypoint, "process_count", lambda settings: (2, ""))
+    assert entrypoint.main([], {"PANEL_NUM_PROCS": "2"}) == 2  # asked for: refused
+    err = capsys.readouterr().err
+    assert "PANEL_NUM_PROCS=2" in err and "nginx is not installed" in err
+    with pytest.raises(entrypoint.ConfigError, match=r"\[0, 64\], or auto"):
+        entrypoint.parse_settings({"PANEL_NUM_PROCS": "65"})

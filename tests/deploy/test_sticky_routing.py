@@ -9,6 +9,8 @@ image itself (``PANEL_NUM_PROCS=2``: the entry point's supervisor and nginx).
 """
 
 import asyncio
+import json
+import os
 import re
 import shutil
 import signal
@@ -20,7 +22,7 @@ from pathlib import Path
 import psutil
 import pytest
 import requests
-from harness import LabServer, free_port
+from harness import LabServer, free_port, image_command, image_environment
 
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO / "deploy"))
@@ -109,7 +111,7 @@ def _config(front, servers, tmp, hash_line=None):
         "127.0.0.1", front, [s.port for s in servers], str(tmp), False
     )
     if hash_line is not None:
-        conf, n = re.subn(r"(?m)^    hash \$muscle_route consistent;$", hash_line, conf)
+        conf, n = re.subn(r"(?m)^    hash \$muscle_key consistent;$", hash_line, conf)
         assert n == 1
     return conf
 
@@ -162,7 +164,8 @@ def _tree(server):
 
 @pytest.mark.timeout(600)
 def test_the_image_with_two_processes_keeps_each_page_on_one(nginx_bin):
-    server = LabServer(env={"PANEL_NUM_PROCS": "2"})
+    # a loop that has not run for 2 s makes its /liveness 503 (the gate answers it)
+    server = LabServer(env={"PANEL_NUM_PROCS": "2", "PANEL_LIVENESS_MAX_LAG": "2"})
     with server:
         names = [" ".join(p.cmdline()) for p in _tree(server)]
         assert sum("lab_serve.py" in n for n in names) == 2
@@ -172,6 +175,21 @@ def test_the_image_with_two_processes_keeps_each_page_on_one(nginx_bin):
         assert _launches(server.log()) == 8
         r = requests.get(f"{server.base_url}/liveness", timeout=10)
         assert r.status_code == 200 and "X-Event-Loop-Lag" in r.headers
+        # the health check asks every server, not the one nginx routes it to
+        df = server.dockerfile
+        check = image_command(df, df.healthcheck)
+        env = image_environment(df, {"PANEL_PORT": str(server.port)})
+        ok = subprocess.run(check, env=env, capture_output=True, text=True, timeout=60)
+        assert ok.returncode == 0, ok.stderr
+        stuck = next(p for p in _tree(server) if "lab_serve.py" in " ".join(p.cmdline()))
+        port = int(stuck.cmdline()[stuck.cmdline().index("--port") + 1])
+        stuck.suspend()  # a wedged process: its event loop does not run
+        time.sleep(3)
+        try:
+            bad = subprocess.run(check, env=env, capture_output=True, text=True, timeout=60)
+        finally:
+            stuck.resume()
+        assert bad.returncode == 1 and f"127.0.0.1:{port}/liveness" in bad.stderr, bad.stderr
         family = _tree(server)
         t0 = time.monotonic()
         server.proc.send_signal(signal.SIGTERM)
@@ -179,6 +197,48 @@ def test_the_image_with_two_processes_keeps_each_page_on_one(nginx_bin):
         _, alive = psutil.wait_procs(family, timeout=5)
         assert not alive and time.monotonic() - t0 < 10, alive
     server.cleanup()
+
+
+@pytest.mark.timeout(600)
+def test_the_image_with_auto_runs_one_process_per_core(nginx_bin, entrypoint):
+    expected, _ = entrypoint.process_count(entrypoint.parse_settings({"PANEL_NUM_PROCS": "auto"}))
+    server = LabServer(env={"PANEL_NUM_PROCS": "auto"})
+    with server:
+        names = [" ".join(p.cmdline()) for p in _tree(server)]
+        assert sum("lab_serve.py" in n for n in names) == expected
+        assert sum("nginx: master" in n for n in names) == (expected > 1)
+        # the count and its reason, for the lab's log (the memory it saw may differ)
+        assert re.search(
+            rf"PANEL_NUM_PROCS=auto: \d+ usable core\(s\), .*, {expected} process", server.log()
+        )
+        asyncio.run(_open_pages(server.base_url, server.origin, 4))
+        time.sleep(0.5)
+        assert _launches(server.log()) == 4
+        r = requests.get(f"{server.base_url}/liveness", timeout=10)
+        assert r.status_code == 200
+        if expected > 1:  # server_tokens off: nginx names itself without its version
+            assert r.headers.get("Server") == "nginx"
+    server.cleanup()
+
+
+def test_behind_a_tls_proxy_the_servers_hear_its_scheme(nginx_bin, tmp_path):
+    # PANEL_USE_XHEADERS=true: the outer proxy's X-Forwarded-Proto (https) goes on to the
+    # servers, not this hop's http; a value other than http or https does not
+    conf = lab_supervisor.nginx_config("127.0.0.1", free_port(), [5101, 5102], str(tmp_path), True)
+    lines = [line.strip() for line in conf.splitlines()]
+    assert "proxy_set_header X-Forwarded-Proto $muscle_scheme;" in lines
+    assert any(line.startswith("proxy_set_header X-Scheme $muscle_scheme;") for line in lines)
+    assert "https https;" in lines and "default $scheme;" in lines
+    plain = lab_supervisor.nginx_config("127.0.0.1", free_port(), [5101], str(tmp_path), False)
+    assert "$muscle_scheme" not in plain and "X-Forwarded-Proto $scheme;" in plain
+    (tmp_path / "nginx.conf").write_text(conf)
+    for kind in ("client_body", "proxy", "fastcgi", "uwsgi", "scgi"):
+        (tmp_path / kind).mkdir(exist_ok=True)
+    checked = subprocess.run(
+        [nginx_bin, "-t", "-e", "stderr", "-p", str(tmp_path), "-c", str(tmp_path / "nginx.conf")],
+        capture_output=True, text=True, timeout=30,
+    )  # fmt: skip
+    assert checked.returncode == 0, checked.stderr
 
 
 @pytest.mark.timeout(300)
@@ -193,7 +253,7 @@ def test_behind_the_image_nginx_a_client_cannot_pick_its_throttled_address(nginx
     with server:
         spoof = {"X-Forwarded-For": "203.0.113.9", "X-Real-Ip": "203.0.113.9"}
         codes = []
-        for _ in range(20):  # each process has its own count: about ten reach each
+        for _ in range(20):  # no route cookie: each would hash anywhere but for /login
             r = requests.post(
                 f"{server.base_url}/login",
                 data={"username": "x", "password": "wrong"},
@@ -202,7 +262,9 @@ def test_behind_the_image_nginx_a_client_cannot_pick_its_throttled_address(nginx
                 allow_redirects=False,
             )
             codes.append(r.status_code)
-        assert 429 in codes, codes  # throttled, although the processes took turns
+        # as one process: five free failures, the sixth locks out (the login goes by
+        # address to one process; by cookie the two took turns and each counted five)
+        assert codes[:6] == [302] * 6 and codes[6:] == [429] * 14, codes
         log = server.log()
         assert "login refused for 127.0.0.1" in log and "203.0.113.9" not in log
     server.cleanup()
@@ -220,3 +282,18 @@ def test_the_image_stops_when_one_of_its_servers_dies(nginx_bin):
         assert not alive, alive
         assert re.search(r"server \d \(127\.0\.0\.1:\d+\) ended", server.log())
     server.cleanup()
+
+
+def test_the_health_check_lists_the_servers_of_a_running_supervisor_only(tmp_path, monkeypatch):
+    # a file left by a SIGKILLed supervisor must not make a later one-process server on
+    # the same port look unhealthy
+    monkeypatch.setattr(lab_supervisor.tempfile, "tempdir", str(tmp_path))
+    path = lab_supervisor.backends_file(5006)
+    path.write_text(json.dumps({"pid": os.getpid(), "ports": [5101, 5102]}))
+    assert lab_supervisor.listed_backends(5006) == [5101, 5102]
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    path.write_text(json.dumps({"pid": dead.pid, "ports": [5101, 5102]}))
+    assert lab_supervisor.listed_backends(5006) == []
+    path.write_text("[5101, 5102]")  # not ours
+    assert lab_supervisor.listed_backends(5006) == []

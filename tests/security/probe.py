@@ -63,7 +63,10 @@ def liveness_probes(port: int, path: str, stop_file: str, interval: float = 0.25
     while not os.path.exists(stop_file):
         t0 = time.perf_counter()
         try:
-            reply = raw_http(port, f"GET {path} HTTP/1.1\r\nHost: probe\r\n\r\n".encode(), 5)
+            # Connection: close, as the gate does: behind nginx (several processes) a
+            # kept-alive connection would hold this read until its 5-s timeout
+            request = f"GET {path} HTTP/1.1\r\nHost: probe\r\nConnection: close\r\n\r\n"
+            reply = raw_http(port, request.encode(), 5)
             lag = re.search(rb"X-Event-Loop-Lag: ([0-9.]+)", reply)
             record = {"status": status_of(reply), "lag": float(lag[1]) if lag else None}
         except OSError as err:

@@ -131,7 +131,8 @@ def test_malformed_and_oversized_requests_leave_the_server_serving(auth_server):
         except OSError:  # closed on us mid-send: also a refusal
             reply = b""
         code = status_of(reply)
-        assert code is None or code in (302, 400, 404, 405, 413, 431), (name, reply[:200])
+        # 414: nginx's refusal of a long request line, with several processes
+        assert code is None or code in (302, 400, 404, 405, 413, 414, 431), (name, reply[:200])
         assert time.monotonic() - t0 < 15, name
         assert auth_server.proc.poll() is None, f"{name} stopped the server"
     _healthy(auth_server)
@@ -324,7 +325,7 @@ def test_a_killed_server_leaves_no_gate_behind():
 
 @pytest.mark.timeout(180)
 def test_a_killed_gate_leaves_the_server_serving_on_its_own_loop():
-    server = lab_server()
+    server = lab_server(env={"PANEL_NUM_PROCS": "1"})  # one server, its one gate
     with server:
         (gate,) = [p for p in _family(server) if "lab_gate.py" in " ".join(p.cmdline())]
         gate.kill()
