@@ -34,8 +34,11 @@ HEADERS = ["muscle", "rk45", "", "auto", "chose", "naive Radau", "auto - rk45"]
 SETTINGS: list[dict[str, object]] = [
     {"chi_bm": 0.0},  # the paper's muscle
     *({"chi_bm": x, "kappa_ratio": k} for x in (0.01, 0.05, 0.3) for k in (100.0, 1000.0, 1e4)),
-    {"chi_bm": 0.05, "kappa_ratio": 1000.0, "curves": "degroote2016"},
-    {"chi_bm": 0.05, "kappa_ratio": 1000.0, "curves": "thelen2003"},
+    *(
+        {"chi_bm": x, "kappa_ratio": k, "curves": c}
+        for c in ("degroote2016", "thelen2003")
+        for x, k in ((0.005, 100.0), (0.05, 1000.0), (0.3, 1e4))
+    ),
 ]
 
 
@@ -43,7 +46,8 @@ def naive(chain: Chain, budget: float) -> tuple[bool, float, float]:
     """Radau with scipy's finite-difference Jacobian on numpy's balance (as a researcher
     writes it first: not the compiled one), (reached t_end, t reached, seconds)."""
     model, lam_m = OverdampedChain(chain), chain.lambda_m
-    model._balance = None  # numpy's OverdampedChain.rates
+    model._balance = None  # numpy's OverdampedChain.rates, for every family
+    model._tension = None
     t_eval = np.linspace(0.0, chain.t_end, chain.frames)
     start = time.perf_counter()
     solver = Radau(
@@ -91,10 +95,10 @@ def main() -> None:
                 "steps": res.n_steps,
                 "wall_seconds": wall,
             }
-            cells.append(f"{wall:.1f} s" if res.success else f"t = {res.t[-1]:.3g} s")
+            cells.append(f"{wall:.3g} s" if res.success else f"t = {res.t[-1]:.3g} s")
             cells.append(res.method.removesuffix("-overdamped"))
         record["naive_radau_fd"] = {"success": ok, "t_reached": t_naive, "wall_seconds": wall_naive}
-        cells.append(f"{wall_naive:.1f} s" if ok else f"t = {t_naive:.3g} s")
+        cells.append(f"{wall_naive:.3g} s" if ok else f"t = {t_naive:.3g} s")
         cells.append("-" if diff is None else f"{diff:.1e}")
         rows.append(cells)
         records.append(record)

@@ -95,15 +95,33 @@ def test_the_overdamped_jacobian_is_the_finite_difference_jacobian(chain, size):
     np.testing.assert_allclose(jac, fd, atol=1e-5 * np.abs(jac).max())
 
 
-def test_the_jacobian_is_the_finite_difference_one_where_segments_sit_at_f_v_s_ends():
+@pytest.mark.parametrize(
+    ("curves", "size", "free"),
+    # not Thelen's: there the free segments end on its flat eccentric branch (F_V' ~ 1e-2
+    # to 6e-5), where T's round-off moves their rates more than a difference step does
+    [("sfu", 4e-5, 5), ("degroote2016", 1e-4, 2)],
+)
+def test_the_jacobian_is_the_finite_difference_one_where_segments_sit_at_f_v_s_ends(
+    curves, size, free
+):
     from muscle_core.overdamped import OverdampedChain
 
-    chain = _stiff(segments=6)
+    chain = Chain(
+        Muscle(chi_bm=0.05, kappa_ratio=1000.0, curves=curves), lambda_m=1.15,
+        model="overdamped", segments=6,
+    )  # fmt: skip
     model = OverdampedChain(chain)
-    lam = chain.lambda_m + 4e-5 * np.sin(np.arange(6))  # one segment at an end of F_V
+    lam = chain.lambda_m + size * np.sin(np.arange(6))  # some segments at an end of F_V
     lam += chain.lambda_m - lam.mean()
     moves = model.slopes(lam)[1] > 0
-    assert moves.sum() == 5
+    # held: its force beyond what F_V reaches (the inverses round an end to 1e-13 inside
+    # it, so that e alone counted 3 of 6 free for the sfu curves at size 1e-4, not 1)
+    _, t = model.rates(lam)
+    h, a = model.hill.split(lam)
+    fv = model.hill.velocity
+    y = (t - h) / a
+    np.testing.assert_array_equal(moves, (y > fv(fv.e_min)) & (y < fv(fv.e_top)))
+    assert moves.sum() == free
     jac = model.jacobian(0.0, lam)
     h = 1e-9
     fd = np.column_stack(
@@ -137,30 +155,36 @@ def test_auto_takes_bdf_for_a_stiff_chain_and_rk45_at_the_papers_muscle():
     np.testing.assert_allclose(res.stretch[-1], 1.15, atol=1e-9)
 
 
-def test_auto_leaves_bdf_for_rk45_where_the_rates_switch():
-    # Thelen's curves, chi_BM = 0.005, kappa/sigma0 = 100: stiff enough for BDF, whose
-    # steps then collapse where segments cross the kink of F_V at e = 0, and RK45 takes
-    # over (with the sfu curves no such setting is left since F_V's inverse stops at its
-    # first maximum; curves.ForceVelocityCurve.e_top)
+def test_auto_leaves_bdf_for_rk45_where_bdf_stalls(monkeypatch):
+    # No setting of benchmarks/overdamped_stiff.py's grid stalls BDF any more (those that
+    # did were the balance's Newton steps counting segments held at an end of F_V), so
+    # every window is made to look slow: auto must go on with RK45 from where BDF got
+    from muscle_core import overdamped
+
+    monkeypatch.setattr(overdamped, "SLOW", 1e9)
     chain = Chain(
         Muscle(chi_bm=0.005, kappa_ratio=100.0, curves="thelen2003"), lambda_m=1.15,
         model="overdamped", t_end=0.5, frames=11,
     )  # fmt: skip
     rk45, auto = simulate(chain, method="rk45"), simulate(chain)
     assert rk45.success and auto.success
-    assert auto.method == "bdf+rk45-overdamped"
+    assert auto.method == "bdf+rk45-overdamped" and auto.n_jac > 0
     np.testing.assert_allclose(auto.stretch, rk45.stretch, atol=1e-7)
 
 
 @pytest.mark.skipif(not kernels.enabled(), reason="numba is not available")
+@pytest.mark.parametrize("curves", ["sfu", "degroote2016", "thelen2003"])
 @pytest.mark.parametrize("chi, kappa", [(0.0, 1.0), (0.0015, 1.0), (0.05, 100.0), (0.3, 1000.0)])
-def test_the_compiled_balance_is_numpys(chi, kappa):
+def test_the_compiled_balance_is_numpys(chi, kappa, curves):
     from muscle_core.overdamped import OverdampedChain
 
-    chain = Chain(Muscle(chi_bm=chi, kappa_ratio=kappa), lambda_m=1.15, model="overdamped")
+    mu = Muscle(chi_bm=chi, kappa_ratio=kappa, curves=curves)
+    chain = Chain(mu, lambda_m=1.15, model="overdamped")
     compiled, plain = OverdampedChain(chain), OverdampedChain(chain)
-    assert compiled._balance is not None
-    plain._balance = None
+    # the sfu curves' whole balance, or De Groote's and Thelen's loop on T
+    assert (compiled._balance is not None) == (curves == "sfu")
+    assert (compiled._tension is not None) == (curves != "sfu")
+    plain._balance = plain._tension = None
     rng = np.random.default_rng(7)
     # every A_i > 0 here: where one is floored at 1e-12 (non-strict, a trial step past
     # the active range) round-off in T is multiplied by 1e12 and the two paths part
@@ -172,19 +196,104 @@ def test_the_compiled_balance_is_numpys(chi, kappa):
         assert t == pytest.approx(t_np, rel=1e-9, abs=1e-9)
         np.testing.assert_allclose(e, e_np, rtol=0, atol=1e-9)
         assert abs(e.sum()) < 1e-12
-    lam = np.full(chain.segments, 1.15)
-    lam[3] = 1.8  # beyond the sfu active curve's range: no strain rate balances it
-    with pytest.raises(ValueError, match=r"segment 4 has l = 1\.8000"):
-        compiled.rates(lam)
+    # beyond the active curve's range no strain rate balances a segment (Thelen's F_A is
+    # a Gaussian, zero in floating point only far out; De Groote's nowhere near)
+    far = {"sfu": 1.8, "thelen2003": 40.0}.get(curves)
+    if far is not None:
+        lam = np.full(chain.segments, 1.15)
+        lam[3] = far
+        with pytest.raises(ValueError, match=rf"segment 4 has l = {far:.4f}"):
+            compiled.rates(lam)
 
 
-def test_a_nan_stretch_gives_nan_rates_and_keeps_the_tension():
+@pytest.mark.parametrize("curves", ["sfu", "degroote2016", "thelen2003"])
+def test_a_nan_stretch_gives_nan_rates_and_keeps_the_tension(curves):
     from muscle_core.overdamped import OverdampedChain
 
-    model = OverdampedChain(Chain(model="overdamped"))
+    model = OverdampedChain(Chain(Muscle(curves=curves), model="overdamped"))
     lam = np.full(17, 1.15)
     _, t = model.rates(lam)
-    lam[5] = np.nan  # a failing solver's trial step
-    e, t_nan = model.rates(lam, strict=False)
-    assert np.isnan(e).all() and np.isnan(t_nan)
-    assert model.tension == t  # the next call starts from the last good tension
+    for bad in (np.nan, np.inf):  # a failing solver's trial step
+        lam[5] = bad
+        with np.errstate(invalid="ignore", over="ignore"):  # the curves at inf
+            e, t_nan = model.rates(lam, strict=False)
+        assert np.isnan(e).all() and np.isnan(t_nan)
+        assert model.tension == t  # the next call starts from the last good tension
+
+
+@pytest.mark.parametrize("curves", ["sfu", "degroote2016", "thelen2003"])
+@pytest.mark.parametrize("chi, kappa", [(0.0, 1.0), (0.05, 1000.0), (0.357, 1e4)])
+def test_the_balance_holds_every_segment_at_the_tension_or_at_an_end_of_f_v(curves, chi, kappa):
+    """The balance's own equations, checked on its answer: a segment whose force can
+    reach T carries exactly T (h_i + a_i F_V(e_i) = T), one that cannot sits at the end
+    of F_V its force points to, and sum e_i = 0. A stiff base material spreads the
+    segments' passive forces far beyond F_V's range (+-270 F0 at chi_BM 0.05, kappa
+    1000), so most of them sit at an end; with De Groote's curves, whose F_V rises
+    through its ends, the Newton steps once counted those and stopped at sum e_i = -13.
+    """
+    from muscle_core.overdamped import OverdampedChain
+
+    chain = Chain(Muscle(chi_bm=chi, kappa_ratio=kappa, curves=curves), model="overdamped")
+    rng = np.random.default_rng(11)
+    for compiled in (True, False):
+        model = OverdampedChain(chain)
+        assert (model._balance or model._tension) is not None or not kernels.enabled()
+        if not compiled:
+            model._balance = model._tension = None
+        fv = model.hill.velocity
+        v_min, v_top = float(fv(fv.e_min)), float(fv(fv.e_top))
+        for k in range(40):
+            lam = 1.15 + rng.uniform(-0.01, 0.01, chain.segments) * (1 + k % 3)
+            e, t = model.rates(lam, strict=False)
+            h, a = model.hill.split(lam)
+            y = (t - h) / a
+            free = (y > v_min) & (y < v_top)
+            np.testing.assert_allclose(
+                (h + a * fv(e))[free], t, rtol=1e-9, err_msg=f"{curves} chain {k}"
+            )
+            # T is found to 1e-15 of itself; where the segment that takes up the length
+            # is on Thelen's flat eccentric branch (T ~ 2e5 F0, de/dT ~ 3e4 at kappa
+            # 1e4) that leaves 2e-6 of sum e_i, which the last step spreads over all
+            np.testing.assert_allclose(e[y <= v_min], fv.e_min, atol=1e-6)
+            np.testing.assert_allclose(e[y >= v_top], fv.e_top, atol=1e-6)
+            assert abs(e.sum()) < 1e-9
+
+
+def test_a_stiff_chain_held_at_f_v_s_ends_at_the_start_counts_as_stiff():
+    # De Groote's chain at chi_BM 0.05, kappa/sigma0 1000, N = 200 starts with every
+    # segment held at an end of F_V (none free: the Jacobian is zero there), and they come
+    # free within milliseconds at rates of some 5e5 1/s: auto must take BDF (counted by
+    # the free segments alone it took RK45, which reached t = 2.79 s of 6 in 20 s)
+    from muscle_core.overdamped import STIFF_STEPS, OverdampedChain
+
+    chain = Chain(
+        Muscle(chi_bm=0.05, kappa_ratio=1000.0, curves="degroote2016"), model="overdamped",
+        segments=200, t_end=0.1, frames=3,
+    )  # fmt: skip
+    model = OverdampedChain(chain)
+    lam = chain.initial_stretch()
+    assert model.fastest_rate(lam) == 0.0
+    assert model.stability_steps(lam, 6.0) > 100 * STIFF_STEPS
+    res = simulate(chain)
+    assert res.success and res.method == "bdf-overdamped"
+
+
+@pytest.mark.skipif(not kernels.enabled(), reason="numba is not available")
+def test_a_balance_numba_cannot_compile_warns_and_numpy_runs(monkeypatch):
+    from muscle_core.overdamped import OverdampedChain
+
+    def broken(numba, **options):
+        raise ValueError("LLVM is broken here")
+
+    monkeypatch.setattr(kernels, "_jit_tension", broken)
+    kernels._compiled_tension.cache_clear()
+    try:
+        with pytest.warns(RuntimeWarning, match="De Groote's and Thelen's curves .*LLVM"):
+            model = OverdampedChain(Chain(Muscle(curves="thelen2003"), model="overdamped"))
+        assert model._tension is None
+        e, _ = model.rates(np.full(17, 1.15) + 1e-3 * np.sin(np.arange(17)))
+        assert abs(e.sum()) < 1e-12  # numpy's balance, in its place
+    finally:
+        monkeypatch.undo()
+        kernels._compiled_tension.cache_clear()
+    assert kernels.overdamped_tension(Muscle(curves="thelen2003")) is not None

@@ -15,7 +15,7 @@ nor chi_BM.
 
 Every run has a budget (:class:`RunBudget`: wall time and solver steps, from the
 environment) and a cancel hook: a run that would stall the class's shared workers stops
-and says so ("stopped: this setting needs more than the server allows; use the CLI"),
+and says so ("this setting needs more than the server allows; use the CLI"),
 and a run whose request was superseded stops early (:mod:`.jobs`, which says when and
 where the work runs).
 """
@@ -59,7 +59,6 @@ from muscle_core.validation import MODEL_PARAMETERS
 __all__ = [
     "BUDGET",
     "STOPPED",
-    "STOPPED_OVERDAMPED",
     "Outcome",
     "RunBudget",
     "Snapshot",
@@ -76,12 +75,7 @@ MUSCLE_FIELDS = tuple(n for n, owner in MODEL_PARAMETERS.items() if owner is Mus
 CHAIN_FIELDS = tuple(n for n, owner in MODEL_PARAMETERS.items() if owner is Chain)
 
 #: what a student sees when a run used up its budget
-STOPPED = "stopped: this setting needs more than the server allows; use the CLI"
-#: ... and after it, for the overdamped model: with De Groote's or Thelen's curves and a
-#: stiff base material (segments switching at their ends of F_V or Thelen's kink) its
-#: solvers crawl, on the CLI too, while the inertial chain took such settings in 0.8-4.4 s
-#: (README, the solver; with the sfu curves every stiff setting there runs in < 0.2 s)
-STOPPED_OVERDAMPED = "the overdamped model is slow here on the CLI too; try the inertial model"
+STOPPED = "this setting needs more than the server allows; use the CLI"
 
 
 @dataclass(frozen=True)
@@ -244,10 +238,10 @@ class Outcome:
 
     @property
     def stopped_text(self) -> str:
-        """Why the run stopped, said to a student (:data:`STOPPED`, and for the overdamped
-        model :data:`STOPPED_OVERDAMPED`)."""
-        overdamped = self.result is not None and self.result.chain.model == "overdamped"
-        return f"{STOPPED}; {STOPPED_OVERDAMPED}" if overdamped else STOPPED
+        """Why the run stopped, said to a student (:data:`STOPPED`). For either model: a
+        stiff base material at N = 200 takes 2.4-6.9 s inertial and 3.0-5.1 s overdamped
+        on the CLI (chi_BM 0.05, kappa/sigma0 1000, the three curve families)."""
+        return STOPPED
 
 
 #: what holds no arrays, checked first (most of what a PlotData holds: titles, limits)

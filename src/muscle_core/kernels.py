@@ -15,7 +15,9 @@ whose sign changes are a muscle's dips (:meth:`~muscle_core.muscle.Muscle.dips`)
 :func:`muscle_core.integrate.integrate`; the method is :mod:`.rosenbrock`).
 :func:`overdamped_balance` is the overdamped chain's force balance (its right-hand side:
 N inverses of F_V inside a Newton iteration on the tension), which numpy took 0.8 ms a
-call at N = 17, most of an overdamped run.
+call at N = 17, most of an overdamped run; :func:`overdamped_tension` is its Newton
+loop for De Groote's and Thelen's closed-form F_V (random chains at N = 17, chi_BM
+0.05, kappa/sigma0 1000: 58 and 31 us a call against numpy's 325 and 1258 us).
 
 F_A's seven sines were most of a compiled evaluation (0.17 us a segment). Here F_A is its
 Taylor polynomial of degree ACTIVE_DEGREE about the centre of each of ACTIVE_INTERVALS
@@ -56,6 +58,7 @@ __all__ = [
     "chain_slopes",
     "enabled",
     "overdamped_balance",
+    "overdamped_tension",
     "rodas3_enabled",
     "static_slope",
     "warm",
@@ -270,7 +273,7 @@ def _balance_py(lam, e, t0, strict, p, fa, fv, dfv, fp, knots, kvals):  # pragma
     floor = False
     for i in range(n):
         x = lam[i]
-        if x != x:  # as numpy's path: no balance, NaN rates (a failing solver's trial)
+        if not math.isfinite(x):  # as numpy's path: no balance, NaN rates (a failing trial)
             for j in range(n):
                 e[j] = math.nan
             return math.nan, -1
@@ -308,10 +311,10 @@ def _balance_py(lam, e, t0, strict, p, fa, fv, dfv, fp, knots, kvals):  # pragma
             hi = t
         else:
             lo = t
-        slope = 0.0  # dg/dT; a segment on a flat part of F_V does not respond
+        slope = 0.0  # dg/dT; a segment on a flat part or held at an end of F_V does not respond
         for i in range(n):
             gain = a[i] * _piece(dfv, e[i])
-            if gain > 1e-9:
+            if gain > 1e-9 and kvals[0] < (t - h[i]) / a[i] < kvals[kvals.size - 1]:
                 slope += 1.0 / gain
         step = t - g / slope if slope > 0 else lo - 1.0
         t = step if lo < step < hi else 0.5 * (lo + hi)
@@ -490,6 +493,7 @@ def warm(rodas3: bool = True, balance: bool = False) -> None:
         _rodas3()
     if balance:
         _compiled_balance()
+        _compiled_tension()
 
 
 @functools.cache
@@ -692,26 +696,38 @@ def static_slope(muscle: Muscle) -> Callable[[ArrayLike], Array] | None:
     return slope
 
 
-@functools.cache
-def _compiled_balance() -> Callable[..., tuple[float, int]] | None:
-    """The overdamped balance kernel, compiled on first use (an inertial run does not
-    need it); None where the kernels are off or numba fails on it (a warning says so)."""
+def _jit_or_warn(
+    what: str, jit: Callable[..., Callable[..., Any]], warm: Callable[[Any], object]
+) -> Callable[..., Any] | None:
+    """``jit(numba, **options)``, cached on disk where numba finds a writable directory,
+    then ``warm(kernel)``; None where the kernels are off or numba fails on it (a
+    warning names ``what``: a broken numba or LLVM must not stop a run)."""
     if _compiled() is None:
         return None
     import numba
 
-    from .muscle import Muscle
-
     try:
         try:
-            kernel = _jit_balance(numba, cache=True, nogil=True)
+            kernel = jit(numba, cache=True, nogil=True)
         except RuntimeError:  # numba found no writable cache directory
-            kernel = _jit_balance(numba, nogil=True)
-        kernel(np.ones(3), np.empty(3), 1.0, True, *_balance_arguments(Muscle()))
-    except Exception as exc:  # a broken numba or LLVM must not stop a run
-        _warn("the overdamped balance", exc, "the numpy path is used")
+            kernel = jit(numba, nogil=True)
+        warm(kernel)
+    except Exception as exc:
+        _warn(what, exc, "the numpy path is used")
         return None
     return kernel
+
+
+@functools.cache
+def _compiled_balance() -> Callable[..., tuple[float, int]] | None:
+    """The overdamped balance kernel, compiled on first use (an inertial run does not
+    need it); None where the kernels are off or numba fails on it (a warning says so)."""
+    from .muscle import Muscle
+
+    def warm(kernel: Callable[..., object]) -> None:
+        kernel(np.ones(3), np.empty(3), 1.0, True, *_balance_arguments(Muscle()))
+
+    return _jit_or_warn("the overdamped balance", _jit_balance, warm)
 
 
 def _jit_balance(numba: Any, **options: bool) -> Callable[..., tuple[float, int]]:
@@ -729,6 +745,146 @@ def _balance_arguments(muscle: Muscle) -> tuple[Array, ...]:
     top = curve.e_top  # the inverse's end, as ForceVelocityCurve.inverse's
     knots = np.array([curve.e_min, *(k for k in curve.knots if k < top), top])
     return p, fa, fv, dfv, fp, knots, np.asarray(curve(knots), dtype=float)
+
+
+# De Groote's and Thelen's F_V are closed forms (curves.py): their balance is compiled
+# from H_i and A_i (numpy's HillForce.split, once per call), the Newton loop on T only.
+_DE_GROOTE, _THELEN = 1, 2
+
+
+def _fv_closed_py(e, code, c):  # pragma: no cover - compiled by numba
+    """(F_V(e), F_V'(e)) of a closed-form family, as its value_and_derivative: code
+    _DE_GROOTE (c = d1, d2, d3, d4) or _THELEN (c = Af, Flen, k)."""
+    if code == 1:
+        z = c[1] * e + c[2]
+        return c[0] * math.asinh(z) + c[3], c[0] * c[1] / math.sqrt(z * z + 1.0)
+    af, flen, k = c[0], c[1], c[2]
+    if e > 0.0:
+        de = 1.0 + e * k
+        return (1.0 + e * k * flen) / de, k * (flen - 1.0) / (de * de)
+    if e > -1.0:
+        dc = 1.0 - e / af
+        return (1.0 + e) / dc, (1.0 + 1.0 / af) / (dc * dc)
+    return 0.0, 0.0
+
+
+def _fv_closed_inverse_py(y, code, c, ends):  # pragma: no cover - compiled by numba
+    """The family's closed-form inverse of F_V, as its ``inverse``; ``ends`` = (e_min,
+    e_max, F_V(e_min), F_V(e_max))."""
+    if code == 1:
+        yc = min(max(y, min(ends[2], ends[3])), max(ends[2], ends[3]))
+        e = (math.sinh((yc - c[3]) / c[0]) - c[2]) / c[1]
+    else:
+        af, flen, k = c[0], c[1], c[2]
+        yc = min(max(y, 0.0), flen * (1.0 - 1e-12))
+        e = (yc - 1.0) / (k * (flen - yc)) if yc > 1.0 else (yc - 1.0) / (1.0 + yc / af)
+    return min(max(e, ends[0]), ends[1])
+
+
+_fv_closed = _fv_closed_py  # compiled by _compiled_tension()
+_fv_closed_inverse = _fv_closed_inverse_py
+
+
+def _tension_py(h, a, e, t0, code, c, ends):  # pragma: no cover - compiled by numba
+    """The balance T = H_i + A_i F_V(e_i), sum e_i = 0, for given H and A (no NaN, every
+    A_i > 0): the rates into ``e``, T returned. The same loop as numpy's
+    :meth:`~muscle_core.overdamped.OverdampedChain.rates` and :func:`_balance_py`."""
+    n = h.size
+    v_min, v_top = ends[2], ends[3]
+    lo, hi = math.inf, -math.inf
+    for i in range(n):
+        lo = min(lo, h[i] + a[i] * v_min)
+        hi = max(hi, h[i] + a[i] * v_top)
+    t = min(max(t0, lo), hi)
+    tol = 1e-13 * n
+    for _ in range(200):
+        g = 0.0
+        for i in range(n):
+            e[i] = _fv_closed_inverse((t - h[i]) / a[i], code, c, ends)
+            g += e[i]
+        if abs(g) <= tol or hi - lo <= 1e-15 * max(1.0, abs(t)):
+            break
+        if g > 0:
+            hi = t
+        else:
+            lo = t
+        slope = 0.0  # dg/dT over the segments whose force F_V can reach
+        for i in range(n):
+            if v_min < (t - h[i]) / a[i] < v_top:
+                gain = a[i] * _fv_closed(e[i], code, c)[1]
+                if gain > 1e-9:
+                    slope += 1.0 / gain
+        step = t - g / slope if slope > 0 else lo - 1.0
+        t = step if lo < step < hi else 0.5 * (lo + hi)
+    mean = 0.0
+    for i in range(n):
+        mean += e[i]
+    mean /= n
+    for i in range(n):
+        e[i] -= mean
+    return t
+
+
+def _tension_arguments(muscle: Muscle) -> tuple[int, Array, Array] | None:
+    """(code, c, ends) of :func:`_tension_py` for De Groote's or Thelen's F_V, else None."""
+    from .curves import DeGroote2016ForceVelocity, Thelen2003ForceVelocity
+
+    fv = muscle.family.velocity
+    if type(fv) is DeGroote2016ForceVelocity:
+        code, c = _DE_GROOTE, np.array([fv.d1, fv.d2, fv.d3, fv.d4])
+    elif type(fv) is Thelen2003ForceVelocity:
+        code, c = _THELEN, np.array([fv.af, fv.flen, fv.k])
+    else:
+        return None
+    if fv.e_top != fv.e_max:  # numpy's loop stops at e_top, these inverses at e_max
+        return None
+    ends = np.array([fv.e_min, fv.e_max, float(fv(fv.e_min)), float(fv(fv.e_max))])
+    return code, c, ends
+
+
+@functools.cache
+def _compiled_tension() -> Callable[..., float] | None:
+    """The closed-form families' balance kernel, compiled on first use; None where the
+    kernels are off or numba fails on it (a warning says so)."""
+    from .muscle import Muscle
+
+    def warm(kernel: Callable[..., object]) -> None:
+        for curves in ("degroote2016", "thelen2003"):
+            args = _tension_arguments(Muscle(curves=curves))
+            assert args is not None
+            kernel(np.ones(3), np.ones(3), np.empty(3), 1.0, *args)
+
+    what = "the overdamped balance of De Groote's and Thelen's curves"
+    return _jit_or_warn(what, _jit_tension, warm)
+
+
+def _jit_tension(numba: Any, **options: bool) -> Callable[..., float]:
+    """The closed-form balance compiled with ``options``, its inlined curve first."""
+    global _fv_closed, _fv_closed_inverse
+    _fv_closed = numba.njit(inline="always", **options)(_fv_closed_py)
+    _fv_closed_inverse = numba.njit(inline="always", **options)(_fv_closed_inverse_py)
+    return numba.njit(**options)(_tension_py)  # type: ignore[no-any-return]
+
+
+#: ``tension(H, A, e, T0) -> T``: :func:`overdamped_tension`'s kernel
+Tension = Callable[[Array, Array, Array, float], float]
+
+
+def overdamped_tension(muscle: Muscle) -> Tension | None:
+    """``tension(H, A, e, T0)``: the overdamped balance for De Groote's or Thelen's
+    curves, compiled (:func:`_tension_py`); the rates into ``e``, T / F0 returned. None
+    for the other families (sfu: :func:`overdamped_balance`) or without the kernels."""
+    args = _tension_arguments(muscle)
+    if args is None:
+        return None
+    f = _compiled_tension()
+    if f is None:
+        return None
+
+    def tension(h: Array, a: Array, e: Array, t0: float) -> float:
+        return float(f(h, a, e, t0, *args))
+
+    return tension
 
 
 #: the compiled balance's signature: (l, e, T0, strict) -> (T, segment refused or -1)

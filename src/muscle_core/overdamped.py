@@ -9,7 +9,8 @@ Given the stretches, each e_i is the inverse force-velocity curve at
 (T/F0 - (1-chi) F_P - chi F_NH) / ((1-chi) a F_A), and T solves sum_i e_i(T) = 0, which
 is monotone in T (F_V is inverted on its increasing part: ``ForceVelocityCurve.e_top``);
 a safeguarded Newton iteration finds it, compiled for the sfu curves
-(:func:`muscle_core.kernels.overdamped_balance`). The resulting ODE in l has
+(:func:`muscle_core.kernels.overdamped_balance`) and, from numpy's H_i and A_i, for De
+Groote's and Thelen's (:func:`muscle_core.kernels.overdamped_tension`). The resulting ODE in l has
 the slow roots -K/c of the damped spectrum as its rates: at the paper's muscle about
 1 1/s, where explicit RK45 takes a few dozen steps. A stiff base material makes them
 fast (chi_BM = 0.05 and kappa/sigma0 = 1000: 1.8e4 1/s; RK45 reached t = 0.33 s of 6 in
@@ -22,6 +23,7 @@ would allow errors of 1e-6 in deviations of 1e-7).
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from typing import TYPE_CHECKING
@@ -77,8 +79,10 @@ class OverdampedChain:
         self.hill = HillForce(mu)
         self.tension = float(self.hill.velocity(0.0))  # warm start, in units of F0
         self.n_rhs = 0
-        # the same balance compiled, for the sfu curves (kernels.overdamped_balance)
+        # the same balance compiled: for the sfu curves whole (kernels.overdamped_balance),
+        # for De Groote's and Thelen's its loop on T (kernels.overdamped_tension)
         self._balance = kernels.overdamped_balance(mu)
+        self._tension = kernels.overdamped_tension(mu)
 
     def rates(self, lam: Array, *, strict: bool = True) -> tuple[Array, float]:
         """Strain rates e_i (normalised by eps0) and tension T / F0 at stretches l.
@@ -106,10 +110,21 @@ class OverdampedChain:
                     f"l = {lam[i]:.4f}"
                 )
             a = np.maximum(a, 1e-12)
+        if self._tension is not None:
+            if not (np.isfinite(h).all() and np.isfinite(a).all()):
+                # a NaN or infinite stretch (a failing trial step): no balance, as numpy's
+                # path and the sfu kernel, and the tension kept
+                return np.full(lam.shape, np.nan), math.nan
+            e = np.empty(lam.shape)
+            t = self._tension(h, a, e, self.tension)
+            if math.isfinite(t):
+                self.tension = t
+            return e, t
         fv = self.hill.velocity
         # below lo every e_i sits at e_min (sum < 0), above hi at e_top (sum > 0)
-        lo = float(np.min(h + a * fv(fv.e_min)))
-        hi = float(np.max(h + a * fv(fv.e_top)))
+        v_min, v_top = float(fv(fv.e_min)), float(fv(fv.e_top))
+        lo = float(np.min(h + a * v_min))
+        hi = float(np.max(h + a * v_top))
         t = min(max(self.tension, lo), hi)
         tol = 1e-13 * lam.size
         for _ in range(200):
@@ -121,9 +136,14 @@ class OverdampedChain:
                 hi = t
             else:
                 lo = t
-            # dg/dT = sum de_i/dT; a segment on a flat part of F_V does not respond
+            # dg/dT = sum de_i/dT; a segment on a flat part of F_V does not respond, nor
+            # one held at an end (its force outside F_V's range; De Groote's F_V rises
+            # through both ends: counted, they made each Newton step a fraction of the
+            # way, and 200 steps ended with sum e_i = -13 at chi_BM 0.05, kappa 1000)
             gain = a * fv.derivative(e)
-            slope = float(np.sum(np.where(gain > 1e-9, 1.0 / np.maximum(gain, 1e-9), 0.0)))
+            y = (t - h) / a
+            moves = (gain > 1e-9) & (y > v_min) & (y < v_top)
+            slope = float(np.sum(np.where(moves, 1.0 / np.where(moves, gain, 1.0), 0.0)))
             step = t - g / slope if slope > 0 else lo - 1.0
             # Newton inside the bracket, bisection otherwise (rtsafe)
             t = step if lo < step < hi else 0.5 * (lo + hi)
@@ -143,10 +163,15 @@ class OverdampedChain:
         K = dF/dl and C = dF/de over F0, so a segment's rate moves as de_i = c_i dT -
         k_i dl_i, and sum_i de_i = 0 gives dT = sum_j k_j dl_j / sum_j c_j.
         """
-        e, _ = self.rates(lam, strict=False)
+        e, t = self.rates(lam, strict=False)
         _, big_k, big_c = self.hill.with_slopes(lam, e)
+        # held at an end: its force beyond F_V's range, as in the balance (an inverse
+        # may round an end to 1e-13 inside it, so e alone does not tell)
+        h, a = self.hill.split(lam)
         fv = self.hill.velocity
-        moves = (big_c > 1e-9) & (e > fv.e_min) & (e < fv.e_top)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            y = (t - h) / a
+        moves = (big_c > 1e-9) & (y > float(fv(fv.e_min))) & (y < float(fv(fv.e_top)))
         c = np.where(moves, 1.0 / np.where(moves, big_c, 1.0), 0.0)
         return big_k * c, c
 
@@ -171,15 +196,27 @@ class OverdampedChain:
 
     def stability_steps(self, lam: Array, t_end: float) -> float:
         """RK45 steps that stability alone would need over t_end: its stable steps are
-        at most 3.3 / :meth:`fastest_rate`."""
-        return self.fastest_rate(lam) * t_end / 3.3
+        at most 3.3 / eps0 max|K_i / C_i|, over every segment whose F_V has a slope,
+        held or not: a segment held at an end at the start (most of a stiff chain) comes
+        free within milliseconds (:meth:`fastest_rate` counts only the free ones: with it
+        De Groote's chain at chi_BM 0.05, kappa/sigma0 1000, N = 200 went to RK45 and
+        reached t = 2.79 s of 6 in 20 s)."""
+        e, _ = self.rates(lam, strict=False)
+        _, big_k, big_c = self.hill.with_slopes(lam, e)
+        slope = big_c > 1e-9
+        if not slope.any():
+            return 0.0
+        fastest = self.eps0 * float(np.abs(big_k[slope] / big_c[slope]).max())
+        return fastest * t_end / 3.3
 
 
 #: "auto" leaves BDF for RK45 when BDF fails, or when its last WINDOW steps were on
-#: average shorter than SLOW times RK45's stability limit 3.3 / (eps0 max|k_i|) there:
-#: where segments switch at a kink or an end of F_V (Thelen's e = 0; the sfu curve's end
-#: before F_V was inverted only up to its top), BDF's steps fell to 1e-9 s while RK45
-#: went on at 1e-4 s
+#: average shorter than SLOW times RK45's stability limit 3.3 / (eps0 max|k_i|) there.
+#: A safety net: the runs that needed it (BDF's steps at 1e-9 s where RK45 went on at
+#: 1e-4 s, with Thelen's curves or the sfu curve's end) were a balance that did not
+#: hold (F_V inverted past its top; Newton steps counting segments held at an end), and
+#: since those fixes no setting of benchmarks/overdamped_stiff.py reaches t_end only
+#: through it (De Groote's at chi_BM 0.3, kappa 1e4 takes it and stays at t = 0 either way)
 WINDOW, SLOW = 30, 1e-3
 
 

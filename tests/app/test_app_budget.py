@@ -65,9 +65,10 @@ def test_a_run_beyond_the_budget_is_stopped_and_the_student_told(dashboard, monk
     runner.RUNS.clear()
 
 
-def test_an_overdamped_run_beyond_the_budget_points_to_the_inertial_model(dashboard, monkeypatch):
-    # far from the paper's muscle the overdamped chain crawls (RK45, its rates at F_V's
-    # ends), on the CLI too; the inertial chain took such a setting in 0.36 s (README)
+def test_an_overdamped_run_beyond_the_budget_points_to_the_cli(dashboard, monkeypatch):
+    # on the CLI the overdamped chain reaches t_end at all but one stiff setting of
+    # benchmarks/overdamped_stiff.py, and the inertial one is no faster at N = 200:
+    # both are pointed to the CLI
     monkeypatch.setattr(runner, "BUDGET", RunBudget(seconds=60.0, steps=40))
     runner.RUNS.clear()
     with dashboard.hold():
@@ -75,7 +76,7 @@ def test_an_overdamped_run_beyond_the_budget_points_to_the_inertial_model(dashbo
         dashboard.chain.param.update(model="overdamped", segments=4, lambda_m=1.567)
     assert dashboard.current.stopped
     for shown in (dashboard.messages.object, dashboard.status.object):
-        assert STOPPED in shown and "try the inertial model" in shown
+        assert STOPPED in shown and "use the CLI" in shown and "inertial" not in shown
     runner.RUNS.clear()
 
 
