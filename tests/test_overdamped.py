@@ -285,15 +285,18 @@ def test_a_balance_numba_cannot_compile_warns_and_numpy_runs(monkeypatch):
     def broken(numba, **options):
         raise ValueError("LLVM is broken here")
 
-    monkeypatch.setattr(kernels, "_jit_tension", broken)
-    kernels._compiled_tension.cache_clear()
+    monkeypatch.setattr(kernels, "_jit_balance", broken)
+    kernels._compiled_balance.cache_clear()
     try:
-        with pytest.warns(RuntimeWarning, match="De Groote's and Thelen's curves .*LLVM"):
-            model = OverdampedChain(Chain(Muscle(curves="thelen2003"), model="overdamped"))
-        assert model._tension is None
-        e, _ = model.rates(np.full(17, 1.15) + 1e-3 * np.sin(np.arange(17)))
-        assert abs(e.sum()) < 1e-12  # numpy's balance, in its place
+        for curves in ("sfu", "thelen2003"):  # the sfu balance and the closed forms' loop
+            with pytest.warns(RuntimeWarning, match="overdamped balance .*LLVM"):
+                model = OverdampedChain(Chain(Muscle(curves=curves), model="overdamped"))
+            kernels._compiled_balance.cache_clear()  # warn again for the next
+            assert model._balance is None and model._tension is None
+            e, _ = model.rates(np.full(17, 1.15) + 1e-3 * np.sin(np.arange(17)))
+            assert abs(e.sum()) < 1e-12  # numpy's balance, in its place
     finally:
         monkeypatch.undo()
-        kernels._compiled_tension.cache_clear()
+        kernels._compiled_balance.cache_clear()
+    assert kernels.overdamped_balance(Muscle()) is not None
     assert kernels.overdamped_tension(Muscle(curves="thelen2003")) is not None

@@ -41,7 +41,7 @@ import math
 import os
 import warnings
 from collections.abc import Callable
-from typing import TYPE_CHECKING, Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple, TypeVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -258,13 +258,13 @@ def _inverse_velocity_py(y, fv, dfv, knots, kvals):  # pragma: no cover - compil
 _inverse_velocity = _inverse_velocity_py  # compiled by _compiled_balance()
 
 
-def _balance_py(lam, e, t0, strict, p, fa, fv, dfv, fp, knots, kvals):  # pragma: no cover
+def _balance_py(lam, e, t0, strict, p, fa, fv, dfv, fp, knots, kvals, ends):  # pragma: no cover
     """The overdamped chain's force balance at stretches ``lam``: the strain rates into
     ``e`` and the tension T / F0, returned as (T, -1); or (NaN, i) where ``strict`` and
     segment i has no active force. The same algorithm as
     :meth:`~muscle_core.overdamped.OverdampedChain.rates` (its numpy form): every
-    segment carries T = H_i + A_i F_V(e_i) with sum e_i = 0, solved for T by Newton's
-    method inside a bracket, each e_i by :func:`_inverse_velocity_py`."""
+    segment carries T = H_i + A_i F_V(e_i) with sum e_i = 0, solved for T by
+    :func:`_tension_py`, each e_i by :func:`_inverse_velocity_py`."""
     n = lam.size
     chi, activation = p[3], p[4]
     nh_k, nh_mu, nh_la = p[7], p[8], p[9]
@@ -294,37 +294,7 @@ def _balance_py(lam, e, t0, strict, p, fa, fv, dfv, fp, knots, kvals):  # pragma
     if floor:  # as numpy's path: every A_i raised to 1e-12 once one is not positive
         for i in range(n):
             a[i] = max(a[i], 1e-12)
-    lo, hi = math.inf, -math.inf
-    for i in range(n):
-        lo = min(lo, h[i] + a[i] * kvals[0])
-        hi = max(hi, h[i] + a[i] * kvals[kvals.size - 1])
-    t = min(max(t0, lo), hi)
-    tol = 1e-13 * n
-    for _ in range(200):
-        g = 0.0
-        for i in range(n):
-            e[i] = _inverse_velocity((t - h[i]) / a[i], fv, dfv, knots, kvals)
-            g += e[i]
-        if abs(g) <= tol or hi - lo <= 1e-15 * max(1.0, abs(t)):
-            break
-        if g > 0:
-            hi = t
-        else:
-            lo = t
-        slope = 0.0  # dg/dT; a segment on a flat part or held at an end of F_V does not respond
-        for i in range(n):
-            gain = a[i] * _piece(dfv, e[i])
-            if gain > 1e-9 and kvals[0] < (t - h[i]) / a[i] < kvals[kvals.size - 1]:
-                slope += 1.0 / gain
-        step = t - g / slope if slope > 0 else lo - 1.0
-        t = step if lo < step < hi else 0.5 * (lo + hi)
-    mean = 0.0
-    for i in range(n):
-        mean += e[i]
-    mean /= n
-    for i in range(n):
-        e[i] -= mean  # the last round-off, so that sum(l) stays exact
-    return t, -1
+    return _tension(h, a, e, t0, _SFU, ends, ends, fv, dfv, knots, kvals), -1
 
 
 # Rodas3's tableau (muscle_core.rosenbrock, whose order conditions the tests check), as
@@ -493,7 +463,6 @@ def warm(rodas3: bool = True, balance: bool = False) -> None:
         _rodas3()
     if balance:
         _compiled_balance()
-        _compiled_tension()
 
 
 @functools.cache
@@ -518,12 +487,12 @@ def _rodas3() -> Callable[..., tuple[int, int]] | None:
     return kernel.rodas3
 
 
-def _warn(what: str, exc: Exception, instead: str) -> None:
+def _warn(what: str, exc: Exception, instead: str, stacklevel: int = 3) -> None:
     warnings.warn(
         f"muscle_core.kernels: numba could not compile {what} ({type(exc).__name__}: {exc}); "
         f"{instead}",
         RuntimeWarning,
-        stacklevel=3,
+        stacklevel=stacklevel,
     )
 
 
@@ -538,14 +507,26 @@ def _compiled() -> _Kernels | None:
         import numba
     except ImportError:
         return None
+    return _compile(numba, "the chain's right-hand side", _jit, _first_call)
+
+
+_K = TypeVar("_K")
+
+
+def _compile(
+    numba: Any, what: str, jit: Callable[..., _K], first_call: Callable[[_K], object]
+) -> _K | None:
+    """``jit(numba, **options)``, cached on disk where numba finds a writable directory,
+    then ``first_call`` on it (which compiles); None if numba fails, with a warning that
+    names ``what``: a broken numba or LLVM must not stop a run."""
     try:
         try:
-            kernel = _jit(numba, cache=True, nogil=True)
+            kernel = jit(numba, cache=True, nogil=True)
         except RuntimeError:  # numba found no writable cache directory
-            kernel = _jit(numba, nogil=True)
-        _first_call(kernel)
-    except Exception as exc:  # a broken numba or LLVM must not stop a run
-        _warn("the chain's right-hand side", exc, "the numpy path is used")
+            kernel = jit(numba, nogil=True)
+        first_call(kernel)
+    except Exception as exc:
+        _warn(what, exc, "the numpy path is used", stacklevel=4)
         return None
     return kernel
 
@@ -696,60 +677,12 @@ def static_slope(muscle: Muscle) -> Callable[[ArrayLike], Array] | None:
     return slope
 
 
-def _jit_or_warn(
-    what: str, jit: Callable[..., Callable[..., Any]], warm: Callable[[Any], object]
-) -> Callable[..., Any] | None:
-    """``jit(numba, **options)``, cached on disk where numba finds a writable directory,
-    then ``warm(kernel)``; None where the kernels are off or numba fails on it (a
-    warning names ``what``: a broken numba or LLVM must not stop a run)."""
-    if _compiled() is None:
-        return None
-    import numba
-
-    try:
-        try:
-            kernel = jit(numba, cache=True, nogil=True)
-        except RuntimeError:  # numba found no writable cache directory
-            kernel = jit(numba, nogil=True)
-        warm(kernel)
-    except Exception as exc:
-        _warn(what, exc, "the numpy path is used")
-        return None
-    return kernel
-
-
-@functools.cache
-def _compiled_balance() -> Callable[..., tuple[float, int]] | None:
-    """The overdamped balance kernel, compiled on first use (an inertial run does not
-    need it); None where the kernels are off or numba fails on it (a warning says so)."""
-    from .muscle import Muscle
-
-    def warm(kernel: Callable[..., object]) -> None:
-        kernel(np.ones(3), np.empty(3), 1.0, True, *_balance_arguments(Muscle()))
-
-    return _jit_or_warn("the overdamped balance", _jit_balance, warm)
-
-
-def _jit_balance(numba: Any, **options: bool) -> Callable[..., tuple[float, int]]:
-    """The balance kernel compiled with ``options``, its inlined inverse first."""
-    global _inverse_velocity
-    _inverse_velocity = numba.njit(inline="always", **options)(_inverse_velocity_py)
-    return numba.njit(**options)(_balance_py)  # type: ignore[no-any-return]
-
-
-def _balance_arguments(muscle: Muscle) -> tuple[Array, ...]:
-    """(p, fa, fv, dfv, fp, knots, kvals) of :func:`_balance_py` (sfu curves)."""
-    p, fa, fv, fp = _arguments(muscle, 1.0, 1.0, 1.0)
-    dfv, _dfp = _derivatives(muscle)
-    curve = muscle.family.velocity
-    top = curve.e_top  # the inverse's end, as ForceVelocityCurve.inverse's
-    knots = np.array([curve.e_min, *(k for k in curve.knots if k < top), top])
-    return p, fa, fv, dfv, fp, knots, np.asarray(curve(knots), dtype=float)
-
-
-# De Groote's and Thelen's F_V are closed forms (curves.py): their balance is compiled
-# from H_i and A_i (numpy's HillForce.split, once per call), the Newton loop on T only.
-_DE_GROOTE, _THELEN = 1, 2
+# The balance's loop on T, shared by the families: the sfu curves invert F_V by their
+# piecewise tables (_inverse_velocity_py, from _balance_py's H_i and A_i), De Groote's
+# and Thelen's by their closed forms (curves.py, from numpy's HillForce.split).
+_SFU, _DE_GROOTE, _THELEN = 0, 1, 2
+#: the tables a closed-form family does not use (the kernel's argument types)
+_NO_TABLE, _NO_KNOTS = np.zeros((1, 3)), np.zeros(1)
 
 
 def _fv_closed_py(e, code, c):  # pragma: no cover - compiled by numba
@@ -781,14 +714,14 @@ def _fv_closed_inverse_py(y, code, c, ends):  # pragma: no cover - compiled by n
     return min(max(e, ends[0]), ends[1])
 
 
-_fv_closed = _fv_closed_py  # compiled by _compiled_tension()
-_fv_closed_inverse = _fv_closed_inverse_py
-
-
-def _tension_py(h, a, e, t0, code, c, ends):  # pragma: no cover - compiled by numba
+def _tension_py(h, a, e, t0, code, c, ends, fv, dfv, knots, kvals):  # pragma: no cover
     """The balance T = H_i + A_i F_V(e_i), sum e_i = 0, for given H and A (no NaN, every
-    A_i > 0): the rates into ``e``, T returned. The same loop as numpy's
-    :meth:`~muscle_core.overdamped.OverdampedChain.rates` and :func:`_balance_py`."""
+    A_i > 0), by Newton's method on T inside a bracket: the rates into ``e``, T
+    returned. The same loop as numpy's
+    :meth:`~muscle_core.overdamped.OverdampedChain.rates`. ``code`` _SFU: F_V from the
+    tables ``fv``, ``dfv``, ``knots``, ``kvals`` (:func:`_balance_arguments`); else the
+    closed form ``c`` (:func:`_tension_arguments`). ``ends`` = (e_min, e_top, F_V(e_min),
+    F_V(e_top))."""
     n = h.size
     v_min, v_top = ends[2], ends[3]
     lo, hi = math.inf, -math.inf
@@ -800,7 +733,11 @@ def _tension_py(h, a, e, t0, code, c, ends):  # pragma: no cover - compiled by n
     for _ in range(200):
         g = 0.0
         for i in range(n):
-            e[i] = _fv_closed_inverse((t - h[i]) / a[i], code, c, ends)
+            y = (t - h[i]) / a[i]
+            if code == 0:
+                e[i] = _inverse_velocity(y, fv, dfv, knots, kvals)
+            else:
+                e[i] = _fv_closed_inverse(y, code, c, ends)
             g += e[i]
         if abs(g) <= tol or hi - lo <= 1e-15 * max(1.0, abs(t)):
             break
@@ -808,10 +745,11 @@ def _tension_py(h, a, e, t0, code, c, ends):  # pragma: no cover - compiled by n
             hi = t
         else:
             lo = t
-        slope = 0.0  # dg/dT over the segments whose force F_V can reach
+        slope = 0.0  # dg/dT over the segments whose force F_V can reach and not flat
         for i in range(n):
             if v_min < (t - h[i]) / a[i] < v_top:
-                gain = a[i] * _fv_closed(e[i], code, c)[1]
+                d = _piece(dfv, e[i]) if code == 0 else _fv_closed(e[i], code, c)[1]
+                gain = a[i] * d
                 if gain > 1e-9:
                     slope += 1.0 / gain
         step = t - g / slope if slope > 0 else lo - 1.0
@@ -821,12 +759,72 @@ def _tension_py(h, a, e, t0, code, c, ends):  # pragma: no cover - compiled by n
         mean += e[i]
     mean /= n
     for i in range(n):
-        e[i] -= mean
+        e[i] -= mean  # the last round-off, so that sum(l) stays exact
     return t
 
 
-def _tension_arguments(muscle: Muscle) -> tuple[int, Array, Array] | None:
-    """(code, c, ends) of :func:`_tension_py` for De Groote's or Thelen's F_V, else None."""
+_fv_closed = _fv_closed_py  # compiled by _compiled_balance()
+_fv_closed_inverse = _fv_closed_inverse_py
+_tension = _tension_py
+
+
+class _Balances(NamedTuple):
+    """The compiled balances: the sfu curves' whole (:func:`_balance_py`) and the loop
+    on T (:func:`_tension_py`)."""
+
+    balance: Callable[..., tuple[float, int]]
+    tension: Callable[..., float]
+
+
+@functools.cache
+def _compiled_balance() -> _Balances | None:
+    """The overdamped balance kernels, compiled on first use (an inertial run does not
+    need them) and cached on disk where numba finds a writable directory; None where
+    the kernels are off or numba fails on them (a warning says so: a broken numba or
+    LLVM must not stop a run)."""
+    if _compiled() is None:
+        return None
+    import numba
+
+    return _compile(numba, "the overdamped balance", _jit_balance, _first_balance_call)
+
+
+def _jit_balance(numba: Any, **options: bool) -> _Balances:
+    """The balance kernels compiled with ``options``, what they inline first."""
+    global _inverse_velocity, _fv_closed, _fv_closed_inverse, _tension
+    inline = numba.njit(inline="always", **options)
+    _inverse_velocity = inline(_inverse_velocity_py)
+    _fv_closed = inline(_fv_closed_py)
+    _fv_closed_inverse = inline(_fv_closed_inverse_py)
+    _tension = numba.njit(**options)(_tension_py)
+    return _Balances(numba.njit(**options)(_balance_py), _tension)
+
+
+def _first_balance_call(kernels: _Balances) -> None:
+    from .muscle import Muscle
+
+    kernels.balance(np.ones(3), np.empty(3), 1.0, True, *_balance_arguments(Muscle()))
+    for curves in ("degroote2016", "thelen2003"):
+        args = _tension_arguments(Muscle(curves=curves))
+        assert args is not None
+        kernels.tension(np.ones(3), np.ones(3), np.empty(3), 1.0, *args)
+
+
+def _balance_arguments(muscle: Muscle) -> tuple[Array, ...]:
+    """(p, fa, fv, dfv, fp, knots, kvals, ends) of :func:`_balance_py` (sfu curves)."""
+    p, fa, fv, fp = _arguments(muscle, 1.0, 1.0, 1.0)
+    dfv, _dfp = _derivatives(muscle)
+    curve = muscle.family.velocity
+    top = curve.e_top  # the inverse's end, as ForceVelocityCurve.inverse's
+    knots = np.array([curve.e_min, *(k for k in curve.knots if k < top), top])
+    kvals = np.asarray(curve(knots), dtype=float)
+    ends = np.array([curve.e_min, top, kvals[0], kvals[-1]])
+    return p, fa, fv, dfv, fp, knots, kvals, ends
+
+
+def _tension_arguments(muscle: Muscle) -> tuple[Any, ...] | None:
+    """(code, c, ends, and the unused tables) of :func:`_tension_py` for De Groote's or
+    Thelen's F_V, else None."""
     from .curves import DeGroote2016ForceVelocity, Thelen2003ForceVelocity
 
     fv = muscle.family.velocity
@@ -839,31 +837,7 @@ def _tension_arguments(muscle: Muscle) -> tuple[int, Array, Array] | None:
     if fv.e_top != fv.e_max:  # numpy's loop stops at e_top, these inverses at e_max
         return None
     ends = np.array([fv.e_min, fv.e_max, float(fv(fv.e_min)), float(fv(fv.e_max))])
-    return code, c, ends
-
-
-@functools.cache
-def _compiled_tension() -> Callable[..., float] | None:
-    """The closed-form families' balance kernel, compiled on first use; None where the
-    kernels are off or numba fails on it (a warning says so)."""
-    from .muscle import Muscle
-
-    def warm(kernel: Callable[..., object]) -> None:
-        for curves in ("degroote2016", "thelen2003"):
-            args = _tension_arguments(Muscle(curves=curves))
-            assert args is not None
-            kernel(np.ones(3), np.ones(3), np.empty(3), 1.0, *args)
-
-    what = "the overdamped balance of De Groote's and Thelen's curves"
-    return _jit_or_warn(what, _jit_tension, warm)
-
-
-def _jit_tension(numba: Any, **options: bool) -> Callable[..., float]:
-    """The closed-form balance compiled with ``options``, its inlined curve first."""
-    global _fv_closed, _fv_closed_inverse
-    _fv_closed = numba.njit(inline="always", **options)(_fv_closed_py)
-    _fv_closed_inverse = numba.njit(inline="always", **options)(_fv_closed_inverse_py)
-    return numba.njit(**options)(_tension_py)  # type: ignore[no-any-return]
+    return code, c, ends, _NO_TABLE, _NO_TABLE, _NO_KNOTS, _NO_KNOTS
 
 
 #: ``tension(H, A, e, T0) -> T``: :func:`overdamped_tension`'s kernel
@@ -877,9 +851,10 @@ def overdamped_tension(muscle: Muscle) -> Tension | None:
     args = _tension_arguments(muscle)
     if args is None:
         return None
-    f = _compiled_tension()
-    if f is None:
+    compiled = _compiled_balance()
+    if compiled is None:
         return None
+    f = compiled.tension
 
     def tension(h: Array, a: Array, e: Array, t0: float) -> float:
         return float(f(h, a, e, t0, *args))
@@ -901,10 +876,10 @@ def overdamped_balance(muscle: Muscle) -> Balance | None:
     velocity = type(muscle.family.velocity)
     if not _applies(muscle) or velocity.inverse is not ForceVelocityCurve.inverse:
         return None
-    f = _compiled_balance()
-    if f is None:
+    compiled = _compiled_balance()
+    if compiled is None:
         return None
-    args = _balance_arguments(muscle)
+    f, args = compiled.balance, _balance_arguments(muscle)
 
     def balance(lam: Array, e: Array, t0: float, strict: bool) -> tuple[float, int]:
         return f(lam, e, t0, strict, *args)
