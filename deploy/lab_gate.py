@@ -14,9 +14,14 @@ sockets it peeks at the request line (``MSG_PEEK``: no byte is consumed) and
   200 ``{"<path>": true}`` while the server's event loop has stamped the heartbeat
   within ``max-lag`` seconds, else 503 ``{"<path>": false}``; the stamp's age is in
   the ``X-Event-Loop-Lag`` header;
-* anything else (or nothing within :data:`PEEK_SECONDS`): passes the socket to the
-  server over the channel (a Unix socket, ``SCM_RIGHTS``), which serves it as if it
-  had accepted it.
+* a request whose request line and headers do not end within :data:`HEAD_LIMIT`
+  bytes: answers 414 (the request line alone is longer) or 431 with a short message,
+  and reads and discards what the client still sends for a moment before closing (so
+  that the client reads the answer, not a reset). Tornado would close such a
+  connection without a word (past its 64 KiB ``max_header_size``);
+* anything else (or an incomplete request by :data:`PEEK_SECONDS`): passes the socket
+  to the server over the channel (a Unix socket, ``SCM_RIGHTS``), which serves it as
+  if it had accepted it.
 
 The heartbeat is 8 bytes (a ``time.monotonic()`` double) at offset 0 of a shared
 file that the server's event loop rewrites every 0.5 s. The gate exits when the
@@ -40,7 +45,41 @@ import time
 PEEK_SECONDS = 1.0
 READ_SECONDS = 5.0
 MAX_HEAD = 16384
+#: the most bytes of request line and headers passed on to the server. Below Tornado's
+#: 64 KiB, which a kernel need not buffer unread; nginx's defaults refuse any line
+#: over 8 KiB. The dashboard's own links are well under 1 KiB.
+HEAD_LIMIT = 32768
+#: how long, and how much, the gate reads and discards after refusing a request
+DRAIN_SECONDS = 2.0
+DRAIN_BYTES = 16 << 20
 _REQUEST_LINE = re.compile(rb"^GET ([^ ?#]*)(\?[^ ]*)? HTTP/1\.[01]\r\n")
+_METHOD = re.compile(rb"^[A-Z]{1,20} ")
+_HEAD_END = re.compile(rb"\r?\n\r?\n")  # as Tornado finds it
+
+
+def refusal(head: bytes) -> bytes:
+    """414 or 431 for a request whose head does not end within HEAD_LIMIT bytes."""
+    line_end = head.find(b"\n")
+    if line_end < 0 or line_end >= HEAD_LIMIT:
+        status = "414 URI Too Long"
+        why = (
+            "this address is longer. The dashboard's own links are far shorter: open the "
+            "page without this query and set the values there."
+        )
+    else:
+        status, why = "431 Request Header Fields Too Large", "this request's headers are longer."
+    body = (
+        f"{status[4:]}: this server takes at most {HEAD_LIMIT} bytes of request line "
+        f"and headers; {why}\n"
+    ).encode()
+    head_out = (
+        f"HTTP/1.1 {status}\r\n"
+        "Content-Type: text/plain; charset=utf-8\r\n"
+        "Cache-Control: no-store\r\n"
+        "Connection: close\r\n"
+        f"Content-Length: {len(body)}\r\n\r\n"
+    )
+    return head_out.encode() + body
 
 
 def lag_of(heartbeat_fd: int) -> float:
@@ -83,6 +122,7 @@ class Gate:
         self.deadline: dict[socket.socket, float] = {}
         self.peer: dict[socket.socket, object] = {}
         self.probe: dict[socket.socket, bytes] = {}  # probes being read, their bytes so far
+        self.drained: dict[socket.socket, int] = {}  # refused: bytes discarded so far
         self.sleeping: dict[socket.socket, float] = {}
         self.to_pass: collections.deque[socket.socket] = collections.deque()
         for sock in listeners:
@@ -110,6 +150,8 @@ class Gate:
                     self._peek(sock)
                 elif kind == "answer":
                     self._read_and_answer(sock)
+                elif kind == "drain":
+                    self._drain(sock)
             now = time.monotonic()
             for sock, wake in list(self.sleeping.items()):
                 if wake <= now:
@@ -145,11 +187,12 @@ class Gate:
         self._forget(conn)
         self.peer.pop(conn, None)
         self.probe.pop(conn, None)
+        self.drained.pop(conn, None)
         conn.close()
 
     def _peek(self, conn: socket.socket) -> None:
         try:
-            head = conn.recv(2048, socket.MSG_PEEK)
+            head = conn.recv(HEAD_LIMIT + 1, socket.MSG_PEEK)
         except (BlockingIOError, InterruptedError):
             return
         except OSError:
@@ -170,8 +213,44 @@ class Gate:
             self.deadline[conn] = time.monotonic() + READ_SECONDS
             self.probe[conn] = b""
             self._read_and_answer(conn)
+        elif _METHOD.match(head) and not _HEAD_END.search(head):
+            if len(head) > HEAD_LIMIT:
+                self._refuse(conn, head)
+                return
+            # an HTTP head still arriving: look again, less often the longer it takes
+            # (until the deadline, which passes it on as it is)
+            waited = time.monotonic() - (self.deadline[conn] - PEEK_SECONDS)
+            self.sel.unregister(conn)
+            self.sleeping[conn] = time.monotonic() + min(0.2, max(0.01, waited / 4))
         else:
             self._pass(conn)
+
+    def _refuse(self, conn: socket.socket, head: bytes) -> None:
+        try:
+            conn.setblocking(True)
+            conn.settimeout(1.0)
+            conn.sendall(refusal(head))
+            conn.shutdown(socket.SHUT_WR)
+            conn.setblocking(False)
+        except OSError:
+            self._close(conn)
+            return
+        self.sel.modify(conn, selectors.EVENT_READ, "drain")
+        self.deadline[conn] = time.monotonic() + DRAIN_SECONDS
+        self.drained[conn] = 0
+
+    def _drain(self, conn: socket.socket) -> None:
+        while True:
+            try:
+                chunk = conn.recv(65536)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:
+                chunk = b""
+            self.drained[conn] += len(chunk)
+            if not chunk or self.drained[conn] > DRAIN_BYTES:
+                self._close(conn)
+                return
 
     def _read_and_answer(self, conn: socket.socket) -> None:
         try:
@@ -199,8 +278,8 @@ class Gate:
         self._close(conn)
 
     def _expired(self, conn: socket.socket) -> None:
-        if conn in self.probe:
-            self._close(conn)  # a probe that never finished its request
+        if conn in self.probe or conn in self.drained:
+            self._close(conn)  # a probe that never finished its request, or a refused one
         else:
             self._pass(conn)  # said nothing (yet): the server's own timeouts apply
 

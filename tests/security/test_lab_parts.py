@@ -184,3 +184,52 @@ def test_gate_exits_when_the_server_is_gone(gate):
     _, channel, _, proc = gate
     channel.close()
     assert proc.wait(5) == 0
+
+
+def _passed(channel):
+    """The request the gate passed on, read whole from the passed socket."""
+    channel.settimeout(5)
+    _, fds, _, _ = socket.recv_fds(channel, 1024, 1)
+    with socket.socket(fileno=fds[0]) as passed:
+        passed.settimeout(2)
+        return passed.recv(1 << 20)
+
+
+@pytest.mark.parametrize(
+    ("request_bytes", "code"),
+    [
+        (b"GET /app?lambda_m=" + b"1" * 100_000 + b" HTTP/1.1\r\nHost: x\r\n\r\n", b"414"),
+        (b"GET /app HTTP/1.1\r\nHost: x\r\nCookie: " + b"c" * 50_000 + b"\r\n\r\n", b"431"),
+        # what Tornado would take (under its 64 KiB) but a kernel need not hold unread
+        (b"GET /app HTTP/1.1\r\n" + b"X-A: 1\r\n" * 5000 + b"\r\n", b"431"),
+    ],
+    ids=["100 kB address", "50 kB cookie", "5000 headers"],
+)
+def test_gate_refuses_an_oversized_head_with_a_reply_the_client_reads(gate, request_bytes, code):
+    # Tornado closed these without a word (curl: "Empty reply from server")
+    port, channel, _, _ = gate
+    reply = _ask(port, request_bytes + b"x" * 1_000_000)  # a body too: drained, not reset
+    assert reply.startswith(b"HTTP/1.1 " + code), reply[:200]
+    assert b"at most 32768 bytes of request line and headers" in reply
+    channel.setblocking(False)
+    with pytest.raises(BlockingIOError):  # nothing was passed on to the server
+        socket.recv_fds(channel, 1024, 1)
+
+
+def test_gate_waits_for_a_head_that_arrives_in_pieces(gate):
+    port, channel, _, _ = gate
+    with socket.create_connection(("127.0.0.1", port), timeout=5) as client:
+        client.sendall(b"GET /app?a=1 HTTP/1.1\r\nHost: x\r\nCookie: " + b"c" * 20_000)
+        time.sleep(0.15)
+        client.sendall(b"\r\n\r\n")
+        assert _passed(channel).endswith(b"c" * 20_000 + b"\r\n\r\n")
+
+
+def test_gate_passes_an_unfinished_head_on_at_its_deadline(gate):
+    # a slow client is the server's to time out, as before the gate looked at heads
+    port, channel, _, _ = gate
+    with socket.create_connection(("127.0.0.1", port), timeout=5) as client:
+        t0 = time.monotonic()
+        client.sendall(b"GET /app HTTP/1.1\r\nHost: x\r\nX-Slow: ")
+        assert _passed(channel) == b"GET /app HTTP/1.1\r\nHost: x\r\nX-Slow: "
+        assert 0.9 < time.monotonic() - t0 < 3

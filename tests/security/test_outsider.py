@@ -121,6 +121,9 @@ OVERSIZED = {
     "NUL in path": b"GET /app%00 HTTP/1.1\r\nHost: x\r\n\r\n",
 }
 
+#: heads past what the server reads (Tornado closed these without a reply)
+TOO_LONG_HEADS = ("100 kB header", "5000 headers", "1 MB query")
+
 
 @pytest.mark.timeout(180)
 def test_malformed_and_oversized_requests_leave_the_server_serving(auth_server):
@@ -131,6 +134,8 @@ def test_malformed_and_oversized_requests_leave_the_server_serving(auth_server):
         except OSError:  # closed on us mid-send: also a refusal
             reply = b""
         code = status_of(reply)
+        if name in TOO_LONG_HEADS:  # the gate's answer, or nginx's with several processes
+            assert code in (400, 414, 431), (name, reply[:200])
         # 414: nginx's refusal of a long request line, with several processes
         assert code is None or code in (302, 400, 404, 405, 413, 414, 431), (name, reply[:200])
         assert time.monotonic() - t0 < 15, name
