@@ -27,7 +27,7 @@ nginx:
 	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq nginx >/dev/null; }
 
 serve: setup
-	$(BIN)/panel serve app --port $(PORT) --address 0.0.0.0 --allow-websocket-origin localhost:$(PORT) --show
+	$(BIN)/panel serve app --port $(PORT) --address 0.0.0.0 --allow-websocket-origin localhost:$(PORT) --liveness --show
 
 # pytest exits 5 when it collects nothing; that is not a pass.
 test: setup chromium nginx

@@ -112,7 +112,7 @@ if (p === undefined) {
     p.dir = 1;
     p.last = performance.now();
     p.pending = [];
-    button.label = "❚❚ Pause";
+    button.label = "‖ Pause";
     p.timer = setTimeout(p.tick, tick_ms);
   };
   players.set(button.id, p);
@@ -168,7 +168,7 @@ class FramePlayer:
             sizing_mode="stretch_width",
             css_classes=["player-frame"],
         )
-        self.play = Button(label="▶ Play", width=80, css_classes=["player-play"])
+        self.play = Button(label="▶ Play", width=86, css_classes=["player-play"])
         self.loop = RadioButtonGroup(
             labels=list(LOOP_POLICIES), active=1, width=200, css_classes=["player-loop"]
         )

@@ -92,12 +92,42 @@ def parse(name: str, raw: Any) -> Any:
     return coerce(owner, pname, raw, label=name)
 
 
+def _key(name: str) -> str:
+    return "".join(c for c in name.lower() if c.isalnum())
+
+
+#: a query name that is not a setting but reads like one (case, separators, the paper's
+#: symbol): told what the setting is called. Any other name is left alone (a link may
+#: carry a site's own keys).
+NEAR_NAMES: dict[str, str] = {
+    **{_key(name): name for name in URL_FIELDS},
+    "n": "segments",
+    "segment": "segments",
+    "lambda": "lambda_m",
+    "lam": "lambda_m",
+    "chi": "chi_bm",
+    "kappa": "kappa_ratio",
+    "kappasigma0": "kappa_ratio",
+    "tend": "t_end",
+}
+#: at most this many of them are told
+MAX_NEAR_NAMES = 3
+
+
 def split_query(query: Mapping[str, Any]) -> tuple[dict[str, dict[str, Any]], list[str]]:
     """Accepted values by owner ({"Muscle": {...}, "Chain": {...}}) and the refusals."""
     accepted: dict[str, dict[str, Any]] = {"Muscle": {}, "Chain": {}}
     refusals: list[str] = []
+    near = 0
     for name, raw in query.items():
         if name not in URL_FIELDS:
+            setting = NEAR_NAMES.get(_key(name)) if len(name) <= MAX_VALUE_CHARS else None
+            if setting is not None and near < MAX_NEAR_NAMES:
+                near += 1
+                shown = name if name.isprintable() else repr(name)
+                refusals.append(
+                    f"{shown} is not a setting of this page (ignored); did you mean {setting}?"
+                )
             continue
         owner, pname = URL_FIELDS[name]
         try:

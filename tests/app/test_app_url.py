@@ -179,3 +179,22 @@ def urlstate_edit(loc):
     from panel.util import edit_readonly
 
     return edit_readonly(loc)
+
+
+def test_a_name_that_reads_like_a_setting_is_told_what_the_setting_is_called():
+    # ?n=-3 was ignored without a word (a new user's trial): N is `segments` in a link
+    accepted, refusals = urlstate.split_query(
+        {"n": "-3", "Lambda_M": "1.2", "chi": "0.1", "unrelated": "x", "lambda_m": "0.9"}
+    )
+    assert refusals == [
+        "n is not a setting of this page (ignored); did you mean segments?",
+        "Lambda_M is not a setting of this page (ignored); did you mean lambda_m?",
+        "chi is not a setting of this page (ignored); did you mean chi_bm?",
+    ]
+    assert accepted == {"Muscle": {}, "Chain": {"lambda_m": 0.9}}
+    # told at most three times, however many such names a link holds
+    many = {("N" + "_" * k): "5" for k in range(50)}
+    assert len(urlstate.split_query(many)[1]) == urlstate.MAX_NEAR_NAMES
+    assert urlstate.split_query({"n\x00": "5"})[1] == [
+        "'n\\x00' is not a setting of this page (ignored); did you mean segments?"
+    ]

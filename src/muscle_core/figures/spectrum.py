@@ -177,6 +177,9 @@ def spectrum_data(
     )
     edge = float(asinh_scale(limit)) + 0.8
     ticks = tuple(asinh_ticks(limit))
+    # the plot is shorter than it is wide: on its vertical axis the labels of +-1 overlap
+    # 0's (a 1366x768 laptop's column), so that axis goes from 0 to +-10^2
+    yticks = tuple(t for t in ticks if t[1] not in ("1", "\u22121"))
 
     def points(z: NDArray[np.complex128]) -> dict[str, Array]:
         x, y = asinh_scale(z.real), asinh_scale(z.imag)
@@ -202,7 +205,7 @@ def spectrum_data(
         f"undamped {_rate(rep.growth_rate_undamped)}"
     )
     return PlotData(
-        "spectrum", layers, title, (-edge, edge), (-edge, edge), xticks=ticks, yticks=ticks
+        "spectrum", layers, title, (-edge, edge), (-edge, edge), xticks=ticks, yticks=yticks
     )
 
 
