@@ -344,6 +344,17 @@ def test_asinh_scale_is_a_signed_log10():
     assert ticks["\u221210⁴"] == pytest.approx(-math.log10(1e4 / s), abs=1e-6)
 
 
+@pytest.mark.parametrize("segments", [3, 17, 1000])
+def test_the_spectrums_vertical_ticks_leave_room_for_their_labels(segments):
+    # the frame is shorter than it is wide (some 115 px at 1366 x 768): ticks closer than
+    # a tenth of the vertical range put "1" on "0" and "-1" (a new user's trial)
+    data = fig.spectrum_data(Chain(Muscle(), lambda_m=1.15, segments=segments))
+    (low, high), ticks = data.ylim, [pos for pos, _ in data.yticks]
+    assert min(np.diff(ticks)) >= fig.spectrum.YTICK_GAP * (high - low)
+    assert "0" in dict((label, pos) for pos, label in data.yticks)
+    assert "1" in dict((label, pos) for pos, label in data.xticks)  # the wider axis keeps it
+
+
 # ---- trajectories and panels ------------------------------------------------------------
 
 

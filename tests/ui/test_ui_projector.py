@@ -436,6 +436,32 @@ def test_the_split_in_slow_motion(browser, server):
         context.close()
 
 
+@pytest.mark.parametrize("viewport", [PROJECTOR, LAPTOP], ids=["1920x1080", "1366x768"])
+def test_the_players_buttons_fit_their_labels_on_one_row_while_playing(browser, server, viewport):
+    # "❚❚ Pause" ran under the next button (its 80-px box, a new user's trial at 1366)
+    context, page = open_at(browser, server, viewport)
+    try:
+        play = page.locator(".player-play .bk-btn").first
+        play.click()
+        page.wait_for_function(
+            "(el) => el.textContent.includes('Pause')", arg=play.element_handle()
+        )
+        sels = (".player-play .bk-btn", ".player-slow .bk-btn", ".player-loop", ".speed select")
+        found = [page.locator(sel).first.bounding_box() for sel in sels]
+        # on one row (the player keeps its height), each control clear of the next; a
+        # label wider than its button widens the button past its box, over the next one
+        assert max(b["y"] for b in found) - min(b["y"] for b in found) < 10, found
+        for k in range(len(sels) - 1):
+            a, b = found[k], found[k + 1]
+            assert a["x"] + a["width"] <= b["x"] + 0.5, (sels[k], a, b)
+        label = page.locator(".player-play .bk-btn").first
+        assert label.evaluate("(el) => el.scrollWidth <= el.clientWidth")
+        play.click()  # pause
+        assert page.console_errors == []
+    finally:
+        context.close()
+
+
 def test_the_slow_motion_button_is_greyed_out_and_inert_for_a_run_that_does_not_split(
     browser, server
 ):

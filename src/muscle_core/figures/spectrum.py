@@ -72,18 +72,29 @@ def _power(k: int) -> str:
     return {0: "1", 1: "10"}.get(k, "10" + str(k).translate(_SUPERSCRIPT))
 
 
-def asinh_ticks(limit: float, scale: float = SPECTRUM_SCALE) -> list[tuple[float, str]]:
+def asinh_ticks(
+    limit: float, scale: float = SPECTRUM_SCALE, gap: float = 0.0
+) -> list[tuple[float, str]]:
     """Ticks (position, label in real units) of an :func:`asinh_scale` axis to +-limit.
 
-    Labels are powers of ten from 1 upwards, every decade or every other one.
+    Labels are powers of ten from 1 upwards, every decade or every other one; with
+    ``gap`` (axis units: about one a decade), every so many decades that no two ticks
+    lie closer than ``gap`` (and none closer to 0).
     """
     top = max(0, math.ceil(math.log10(max(limit, 1.0))))
-    step = 1 if top <= 5 else 2
+    step = max(1 if top <= 5 else 2, math.ceil(gap - 1e-9))
     ticks = [(0.0, "0")]
     for k in range(0, top + 1, step):
         pos = float(asinh_scale(10.0**k, scale))
-        ticks += [(pos, _power(k)), (-pos, "\u2212" + _power(k))]
+        if pos >= gap:
+            ticks += [(pos, _power(k)), (-pos, "\u2212" + _power(k))]
     return sorted(ticks)
+
+
+#: the least gap between the vertical axis's ticks, a fraction of its range: the plot is
+#: shorter than it is wide (its frame some 115 px tall in a 1366x768 laptop's column), and
+#: closer labels overlap (+-1 sat on 0)
+YTICK_GAP = 0.15
 
 
 #: the data layers of :func:`spectrum_data`, bottom to top
@@ -177,9 +188,7 @@ def spectrum_data(
     )
     edge = float(asinh_scale(limit)) + 0.8
     ticks = tuple(asinh_ticks(limit))
-    # the plot is shorter than it is wide: on its vertical axis the labels of +-1 overlap
-    # 0's (a 1366x768 laptop's column), so that axis goes from 0 to +-10^2
-    yticks = tuple(t for t in ticks if t[1] not in ("1", "\u22121"))
+    yticks = tuple(asinh_ticks(limit, gap=YTICK_GAP * 2.0 * edge))
 
     def points(z: NDArray[np.complex128]) -> dict[str, Array]:
         x, y = asinh_scale(z.real), asinh_scale(z.imag)
