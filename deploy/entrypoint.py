@@ -467,13 +467,16 @@ def main(argv: Sequence[str] | None = None, env: Mapping[str, str] | None = None
         processes, why = process_count(settings)
         nginx = find_nginx() if processes > 1 else None
         if processes > 1 and nginx is None:
-            if settings.num_procs is not None and not print_only:
-                raise ConfigError(
-                    f"PANEL_NUM_PROCS={settings.num_procs} starts {processes} servers behind "
-                    "nginx, and nginx is not installed (apt-get install nginx)"
-                )
-            elif settings.num_procs is None:
+            refusal = (
+                f"PANEL_NUM_PROCS={settings.num_procs} starts {processes} servers behind "
+                "nginx, and nginx is not installed (apt-get install nginx)"
+            )
+            if settings.num_procs is None:
                 processes, why = 1, f"{why}; nginx is not installed, so one process"
+            elif not print_only:
+                raise ConfigError(refusal)
+            else:  # printed all the same, with what running it here would say
+                print(f"muscle-core lab server: {refusal} (run here: refused)", file=sys.stderr)
         if print_only:
             auth_file = "<credentials file>" if settings.basic_auth else None
             if processes == 1:

@@ -345,5 +345,10 @@ def test_num_procs_auto_without_nginx_is_one_process(entrypoint, capsys, monkeyp
     assert entrypoint.main([], {"PANEL_NUM_PROCS": "2"}) == 2  # asked for: refused
     err = capsys.readouterr().err
     assert "PANEL_NUM_PROCS=2" in err and "nginx is not installed" in err
+    # --print-command prints the servers all the same, and says that running is refused
+    assert entrypoint.main(["--print-command"], {"PANEL_NUM_PROCS": "2"}) == 0
+    printed = capsys.readouterr()
+    assert len(json.loads(printed.out)["servers"]) == 2
+    assert "nginx is not installed (apt-get install nginx) (run here: refused)" in printed.err
     with pytest.raises(entrypoint.ConfigError, match=r"\[0, 64\], or auto"):
         entrypoint.parse_settings({"PANEL_NUM_PROCS": "65"})
