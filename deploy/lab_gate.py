@@ -239,26 +239,27 @@ class Gate:
         self.deadline[conn] = time.monotonic() + DRAIN_SECONDS
         self.drained[conn] = 0
 
+    @staticmethod
+    def _recv(conn: socket.socket, size: int) -> bytes | None:
+        """What the client sent (b"" once it closed or failed), None if nothing yet."""
+        try:
+            return conn.recv(size)
+        except (BlockingIOError, InterruptedError):
+            return None
+        except OSError:
+            return b""
+
     def _drain(self, conn: socket.socket) -> None:
-        while True:
-            try:
-                chunk = conn.recv(65536)
-            except (BlockingIOError, InterruptedError):
-                return
-            except OSError:
-                chunk = b""
+        while (chunk := self._recv(conn, 65536)) is not None:
             self.drained[conn] += len(chunk)
             if not chunk or self.drained[conn] > DRAIN_BYTES:
                 self._close(conn)
                 return
 
     def _read_and_answer(self, conn: socket.socket) -> None:
-        try:
-            chunk = conn.recv(4096)
-        except (BlockingIOError, InterruptedError):
+        chunk = self._recv(conn, 4096)
+        if chunk is None:
             return
-        except OSError:
-            chunk = b""
         if not chunk:
             self._close(conn)
             return
