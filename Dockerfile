@@ -23,10 +23,10 @@ RUN /opt/venv/bin/pip install --prefer-binary -c requirements.lock ".[app]" \
 
 # ---- runtime: no compilers, no sources, a non-root user
 FROM ${PYTHON_IMAGE}
-# nginx: with more than one process (PANEL_NUM_PROCS > 1, or auto: one per core given
-# to the container; for a class, README "A class on a 2-core server") the entry point
-# runs that many single-process servers behind it, each browser kept on one of them
-# (deploy/lab_supervisor.py). Debian's
+# nginx: with more than one process (PANEL_NUM_PROCS > 1, or the default auto: one per
+# core given to the container, at most PANEL_MAX_PROCS = 2; for a class, README "A class
+# on a 2-core server") the entry point runs that many single-process servers behind it,
+# each browser kept on one of them (deploy/lab_supervisor.py). Debian's
 # security updates replace the package version, so it is not pinned.
 # hadolint ignore=DL3008
 RUN apt-get update \
@@ -53,7 +53,8 @@ ENV PATH=/opt/venv/bin:$PATH \
     PANEL_PORT=5006 \
     PANEL_ADDRESS=0.0.0.0 \
     PANEL_ALLOW_WEBSOCKET_ORIGIN=localhost:5006 \
-    PANEL_NUM_PROCS=1 \
+    PANEL_NUM_PROCS=auto \
+    PANEL_MAX_PROCS=2 \
     PANEL_NUM_THREADS=4 \
     PANEL_UNUSED_SESSION_LIFETIME=10000 \
     PANEL_CHECK_UNUSED_SESSIONS=2000 \

@@ -13,14 +13,16 @@ PANEL_ADDRESS                  address to bind (default 0.0.0.0)
 PANEL_ALLOW_WEBSOCKET_ORIGIN   comma-separated host[:port] list that may open the
                                websocket (default localhost:5006); ``*`` is refused;
                                host:443 also admits the port-less https://host
-PANEL_NUM_PROCS                server processes (default 1); ``auto`` = one per core the
+PANEL_NUM_PROCS                server processes (default auto): ``auto`` = one per core the
                                container may use (usable_cores()), at most one per GiB of
                                the memory it may use beyond 512 MiB (usable_memory()) and
-                               at most 8; 0 = one per usable core; or a number in [1, 64].
-                               For a class, auto (README, Capacity). More than one:
+                               at most PANEL_MAX_PROCS; 0 = one per usable core; or a
+                               number in [1, 64]. Without nginx, auto is one. More than one:
                                that many single-process servers on loopback ports behind
                                nginx on PANEL_PORT, each browser kept on one of them
                                (deploy/lab_supervisor.py)
+PANEL_MAX_PROCS                the most processes auto starts (default 2, in [1, 64]):
+                               two serve a class of 60 on two cores (README, Capacity)
 PANEL_NUM_THREADS              threads per process that run callbacks (default 4;
                                0 = Python's default pool size; empty = no pool)
 PANEL_SESSION_TOKEN_EXPIRATION seconds a new session token may be used (default 300)
@@ -82,7 +84,8 @@ DEFAULTS: dict[str, str] = {
     "PANEL_PORT": "5006",
     "PANEL_ADDRESS": "0.0.0.0",
     "PANEL_ALLOW_WEBSOCKET_ORIGIN": "localhost:5006",
-    "PANEL_NUM_PROCS": "1",
+    "PANEL_NUM_PROCS": "auto",
+    "PANEL_MAX_PROCS": "2",
     "PANEL_NUM_THREADS": "4",
     "PANEL_SESSION_TOKEN_EXPIRATION": "300",
     "PANEL_UNUSED_SESSION_LIFETIME": "10000",
@@ -121,15 +124,15 @@ _HOST = re.compile(
 _UNITS = {"PANEL_OAUTH_EXPIRY": "days", "PANEL_LIVENESS_MAX_LAG": "seconds"}
 _TRUE = ("1", "true", "yes", "on")
 _FALSE = ("0", "false", "no", "off", "")
-# PANEL_NUM_PROCS=auto: a class of 60 on our 2-core machine got its updates during the
-# arrivals within 0.055-0.17 s (p95) with two processes against 0.10-0.38 s with one
-# (README, "A class on a 2-core server"). A server with its two compute workers held
-# 730-850 MiB once it had served pages, and about 3 MB more per session: a GiB each,
-# beyond 512 MiB for nginx and the rest. Past 8, a process adds start-up time and
-# memory, not capacity a class was measured to need.
+# PANEL_NUM_PROCS=auto, the default: in the seven class runs that had both, a class of 60
+# on our 2-core machine got its updates during the arrivals within 0.055-0.27 s (p95)
+# with two processes against 0.10-0.53 s with one (bar 0.3 s; README, "A class on a
+# 2-core server"). A server with its two compute workers held 730-850 MiB once it had
+# served pages, and about 3 MB more per session: a GiB each, beyond 512 MiB for nginx and
+# the rest. PANEL_MAX_PROCS (default 2) keeps a big host's default at what was measured:
+# more processes are more memory, and a lab server is shared with parameter studies.
 PROCESS_MEMORY = 1 << 30
 MEMORY_RESERVE = 512 << 20
-AUTO_MAX_PROCS = 8
 
 
 class ConfigError(ValueError):
@@ -142,6 +145,7 @@ class Settings:
     address: str
     origins: tuple[str, ...]
     num_procs: int | None  # None: auto
+    max_procs: int  # auto's most
     num_threads: int | None
     session_token_expiration: int
     unused_session_lifetime: int
@@ -359,6 +363,7 @@ def parse_settings(env: Mapping[str, str]) -> Settings:
         address=_address(env),
         origins=_origins(env),
         num_procs=_num_procs(env),
+        max_procs=_int(env, "PANEL_MAX_PROCS", 1, 64),
         num_threads=num_threads,
         session_token_expiration=_int(env, "PANEL_SESSION_TOKEN_EXPIRATION", 1),
         unused_session_lifetime=_int(env, "PANEL_UNUSED_SESSION_LIFETIME", 1000),
@@ -582,14 +587,15 @@ def process_count(
     if settings.num_procs == 0:
         return cores, f"PANEL_NUM_PROCS=0: {cores} usable core(s), {cores} process(es)"
     memory = usable_memory(memory_max, meminfo, cgroup_v1[1])
-    n = min(cores, AUTO_MAX_PROCS)
+    n = min(cores, settings.max_procs)
     if memory is not None:
         n = min(n, (memory - MEMORY_RESERVE) // PROCESS_MEMORY)
     n = max(1, n)
     mem = "unknown memory" if memory is None else f"{memory / (1 << 30):.1f} GiB of memory"
     return n, (
         f"PANEL_NUM_PROCS=auto: {cores} usable core(s), {mem}, {n} process(es) "
-        f"(one per core, at most one per GiB beyond 512 MiB and {AUTO_MAX_PROCS})"
+        "(one per core, at most one per GiB beyond 512 MiB and "
+        f"PANEL_MAX_PROCS={settings.max_procs})"
     )
 
 

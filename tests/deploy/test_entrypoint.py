@@ -90,6 +90,8 @@ def test_https_origin_with_port_443_admits_the_browsers_portless_origin(entrypoi
         ({"PANEL_PORT": "0"}, ["PANEL_PORT", "[1, 65535]"]),
         ({"PANEL_PORT": "http"}, ["PANEL_PORT"]),
         ({"PANEL_NUM_PROCS": "-1"}, ["PANEL_NUM_PROCS"]),
+        ({"PANEL_MAX_PROCS": "0"}, ["PANEL_MAX_PROCS", "[1, 64]"]),
+        ({"PANEL_MAX_PROCS": "all"}, ["PANEL_MAX_PROCS"]),
         ({"PANEL_NUM_THREADS": "many"}, ["PANEL_NUM_THREADS"]),
         ({"PANEL_SESSION_TOKEN_EXPIRATION": "0"}, ["PANEL_SESSION_TOKEN_EXPIRATION"]),
         ({"PANEL_UNUSED_SESSION_LIFETIME": "10"}, ["PANEL_UNUSED_SESSION_LIFETIME", ">= 1000"]),
@@ -290,14 +292,20 @@ def test_num_procs_auto_is_one_per_core_and_gib(
             encoding="ascii",
         )
     none = (str(tmp_path / "no-v1"), str(tmp_path / "no-v1" / "memory.limit_in_bytes"))
-    settings = entrypoint.parse_settings({"PANEL_NUM_PROCS": "auto"})
+    settings = entrypoint.parse_settings({"PANEL_NUM_PROCS": "auto", "PANEL_MAX_PROCS": "8"})
     assert settings.num_procs is None
-    assert entrypoint.parse_settings({}).num_procs == 1  # the image's default
     n, why = entrypoint.process_count(settings, str(cpu), str(mem), str(info), none)
-    assert n == (8 if cap is None else cap)  # 16 cores, at most 8
+    assert n == (8 if cap is None else cap)  # 16 cores, at most PANEL_MAX_PROCS
     cores = 1 if cpu_max == "50000 100000\n" else 16
     assert why.startswith(f"PANEL_NUM_PROCS=auto: {cores} usable core(s)")
-    assert why.endswith(f"{n} process(es) (one per core, at most one per GiB beyond 512 MiB and 8)")
+    assert why.endswith(
+        f"{n} process(es) (one per core, at most one per GiB beyond 512 MiB and PANEL_MAX_PROCS=8)"
+    )
+    # the image's default: auto, at most two processes
+    default = entrypoint.parse_settings({})
+    assert (default.num_procs, default.max_procs) == (None, 2)
+    two, _ = entrypoint.process_count(default, str(cpu), str(mem), str(info), none)
+    assert two == min(n, 2)
     # an explicit number is taken as it is, with no reason printed
     three = entrypoint.parse_settings({"PANEL_NUM_PROCS": "3"})
     assert entrypoint.process_count(three, str(cpu), str(mem), str(info), none) == (3, "")
@@ -324,7 +332,7 @@ def test_num_procs_auto_reads_cgroup_v1_limits(
     info = tmp_path / "meminfo"
     info.write_text(f"MemAvailable: {64 * GIB // 1024} kB\n", encoding="ascii")
     missing = str(tmp_path / "no-v2")
-    settings = entrypoint.parse_settings({"PANEL_NUM_PROCS": "auto"})
+    settings = entrypoint.parse_settings({"PANEL_NUM_PROCS": "auto", "PANEL_MAX_PROCS": "8"})
     cgroup_v1 = (str(v1_cpu), str(v1_mem / "memory.limit_in_bytes"))
     n, _ = entrypoint.process_count(settings, missing, missing, str(info), cgroup_v1)
     assert n == cap
