@@ -76,7 +76,7 @@ ENV PANEL_SESSION_TOKEN_EXPIRATION=300
 # Session tokens are signed with BOKEH_SECRET_KEY if given, else a random key per start.
 
 # The solver's compiled kernels, built into the image: a new container compiled them at
-# its first run (19 compilations, 11 s; deploy/warm_numba_cache.py). The directory stays
+# its first run (24 compilations, 17 s; deploy/warm_numba_cache.py). The directory stays
 # the server's to write: numba compiles again on a CPU unlike the build machine's.
 ENV NUMBA_CACHE_DIR=/var/cache/muscle-core/numba
 RUN python /srv/muscle-core/deploy/warm_numba_cache.py \

@@ -1,9 +1,9 @@
 """Compile the solver's numba kernels into ``NUMBA_CACHE_DIR``, for the image.
 
 Run when the image is built (Dockerfile). Without it each new container compiled the
-kernels and the compiled Rodas3 at its first run: 19 compilations; this script's whole
-process took 11.3-11.8 s, against 1.5-1.6 s from the cache (three processes each,
-outside Docker; measured before the overdamped balance joined the kernels). The
+kernels and the compiled Rodas3 at its first run: 24 compilations; this script's whole
+process took 17.0-17.6 s, against 1.5 s from the cache (two cold processes, one warm, outside
+Docker, with the overdamped balance and the growth fit's kernel; 11.3-11.8 s before). The
 runs are the dashboard's (``method="auto"``: the compiled Rodas3 at N = 17, CVODE with
 the compiled right-hand side at N = 200), with and without base material.
 

@@ -67,6 +67,34 @@ def test_the_compiled_static_slope_equals_the_numpy_definition(settings):
     assert np.shape(fast(1.2)) == () and fast(1.2) == pytest.approx(float(one), rel=1e-12)
 
 
+@pytest.mark.parametrize("settings", SETTINGS)
+def test_the_compiled_nonlinearity_equals_the_numpy_definition(settings, monkeypatch):
+    """measurement.nonlinearity per frame, compiled and numpy, at frames whose deviations
+    from lambda_M span 1e-6 to 0.3 (every piece of F_A, F_V, F_P and F_NH is reached), at
+    a frame with no deviation (K sum d^2 = 0: inf) and one with an unknown rate (NaN)."""
+    from types import SimpleNamespace
+
+    from muscle_core import measurement
+
+    chain = Chain(Muscle(**settings), segments=17, lambda_m=1.1)
+    rng = np.random.default_rng(4)
+    size = np.repeat(10.0 ** rng.uniform(-6, -0.5, (40, 1)), 17, axis=1)
+    stretch = 1.1 + size * rng.standard_normal((40, 17))
+    rate = size * rng.uniform(-1.5, 1.0, (40, 17))
+    stretch[5] = 1.1
+    rate[7, 3] = np.nan
+    run = SimpleNamespace(chain=chain, stretch=stretch, strain_rate=rate)
+    assert kernels.frame_nonlinearity(chain.muscle) is not None
+    got = measurement.nonlinearity(run)
+    monkeypatch.setattr(measurement, "frame_nonlinearity", lambda muscle: None)
+    want = measurement.nonlinearity(run)
+    assert np.isinf(want[5]) and np.isnan(want[7])
+    np.testing.assert_array_equal(np.isnan(got), np.isnan(want))
+    np.testing.assert_array_equal(np.isinf(got), np.isinf(want))
+    finite = np.isfinite(want)
+    np.testing.assert_allclose(got[finite], want[finite], rtol=1e-6, atol=1e-9)
+
+
 def test_a_nan_state_gives_nan_where_it_reaches():
     """As the numpy path: a NaN position (CVODE's failure mode) reaches its neighbours."""
     chain = Chain(Muscle(), segments=5)
@@ -87,6 +115,7 @@ def test_other_families_keep_the_numpy_path(curves):
     ode = ChainODE(Chain(Muscle(curves=curves), segments=5))
     assert ode._compiled is None and ode._slopes is None
     assert kernels.static_slope(Muscle(curves=curves)) is None
+    assert kernels.frame_nonlinearity(Muscle(curves=curves)) is None
 
 
 def test_a_run_is_the_same_either_way(monkeypatch):

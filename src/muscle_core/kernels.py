@@ -57,6 +57,7 @@ __all__ = [
     "chain_rodas3",
     "chain_slopes",
     "enabled",
+    "frame_nonlinearity",
     "overdamped_balance",
     "overdamped_tension",
     "rodas3_enabled",
@@ -147,10 +148,27 @@ def _active_py(lam, p, fa):  # pragma: no cover - compiled by numba
     return v, d
 
 
+def _split_py(lam, p, fa, fp):  # pragma: no cover - compiled by numba
+    """(H, A) at stretch ``lam``, F / F0 = H + A F_V(e), as
+    :meth:`~muscle_core.muscle.HillForce.split`: H = (1 - chi) F_P(l) + chi F_NH(l),
+    A = (1 - chi) a F_A(l). NaN stretches give a NaN H."""
+    chi = p[3]
+    h = _piece(fp, lam)
+    a = p[4] * _active(lam, p, fa)[0]
+    if chi != 0.0:
+        nh = 0.0
+        if lam >= 1.0:
+            nh = p[7] * (p[8] * lam + (p[9] * math.log(lam) - p[8]) / lam)
+        h = h * (1.0 - chi) + chi * nh
+        a *= 1.0 - chi
+    return h, a
+
+
 # compiled by _compiled(), before the kernels, which call them
 _piece = _piece_py
 _segment = _segment_py
 _active = _active_py
+_split = _split_py
 
 
 def _rhs_py(y, out, p, fa, fv, fp):  # pragma: no cover - compiled by numba
@@ -266,8 +284,6 @@ def _balance_py(lam, e, t0, strict, p, fa, fv, dfv, fp, knots, kvals, ends):  # 
     segment carries T = H_i + A_i F_V(e_i) with sum e_i = 0, solved for T by
     :func:`_tension_py`, each e_i by :func:`_inverse_velocity_py`."""
     n = lam.size
-    chi, activation = p[3], p[4]
-    nh_k, nh_mu, nh_la = p[7], p[8], p[9]
     h = np.empty(n)
     a = np.empty(n)
     floor = False
@@ -277,14 +293,7 @@ def _balance_py(lam, e, t0, strict, p, fa, fv, dfv, fp, knots, kvals, ends):  # 
             for j in range(n):
                 e[j] = math.nan
             return math.nan, -1
-        hh = _piece(fp, x)
-        aa = activation * _active(x, p, fa)[0]
-        if chi != 0.0:
-            nh = 0.0
-            if x >= 1.0:
-                nh = nh_k * (nh_mu * x + (nh_la * math.log(x) - nh_mu) / x)
-            hh = hh * (1.0 - chi) + chi * nh
-            aa *= 1.0 - chi
+        hh, aa = _split(x, p, fa, fp)
         if aa <= 0.0:
             if strict:
                 return math.nan, i
@@ -295,6 +304,43 @@ def _balance_py(lam, e, t0, strict, p, fa, fv, dfv, fp, knots, kvals, ends):  # 
         for i in range(n):
             a[i] = max(a[i], 1e-12)
     return _tension(h, a, e, t0, _SFU, ends, ends, fv, dfv, knots, kvals), -1
+
+
+def _nonlinearity_py(  # pragma: no cover - compiled by numba
+    stretch, rate, frames, out, lam_m, k0, c_short, c_long, p, fa, fv, fp
+):
+    """The per-frame nonlinearity of :func:`muscle_core.measurement.nonlinearity` (its
+    formulas, one pass per frame and no temporaries) at the rows ``frames`` of
+    ``stretch`` and ``rate`` (frames x N), into ``out``: |sum d S / (K sum d^2) - 1| +
+    |sum e D / sum c e^2 - 1| about (lam_m, 0), with K = ``k0``; inf where it is not
+    finite and every rate is, NaN where a rate is unknown."""
+    h0, a0 = _split(lam_m, p, fa, fp)
+    fv0 = _piece(fv, 0.0)
+    f0 = h0 + a0 * fv0
+    n = stretch.shape[1]
+    for j in frames:
+        sds = sdd = sce = sed = 0.0
+        rates_known = True
+        for i in range(n):
+            lam, e = stretch[j, i], rate[j, i]
+            if not math.isfinite(e):
+                rates_known = False
+            h, a = _split(lam, p, fa, fp)
+            d = lam - lam_m
+            sds += d * (h + a * fv0 - f0)
+            sdd += d * d
+            sce += (c_long if e > 0.0 else c_short) * e * e
+            sed += e * a * (_piece(fv, e) - fv0)
+        den = k0 * sdd
+        if den != 0.0:
+            dk = sds / den
+        else:  # numpy's x / 0: inf, or NaN for 0 / 0
+            dk = math.inf if sds != 0.0 else math.nan
+        dc = sed / sce if sce != 0.0 else 1.0
+        nl = abs(dk - 1.0) + abs(dc - 1.0)
+        if rates_known and not math.isfinite(nl):
+            nl = math.inf
+        out[j] = nl
 
 
 # Rodas3's tableau (muscle_core.rosenbrock, whose order conditions the tests check), as
@@ -440,6 +486,7 @@ class _Kernels(NamedTuple):
     slopes: Callable[..., None]
     static_slope: Callable[..., None]
     rodas3: Callable[..., tuple[int, int]]
+    nonlinearity: Callable[..., None]
 
 
 def enabled() -> bool:
@@ -537,15 +584,18 @@ _PY = (_rhs_py, _slopes_py, _static_slope_py)
 def _jit(numba: Any, **options: bool) -> _Kernels:
     """The kernels compiled with ``options``; their inlined helpers first (the kernels
     read the helpers' module names when they compile)."""
-    global _piece, _segment, _active, _slopes_at, _rhs, _slopes, _band_factor, _band_solve
+    global _piece, _segment, _active, _split, _slopes_at, _rhs, _slopes
+    global _band_factor, _band_solve
     _piece = numba.njit(inline="always", **options)(_piece_py)
     _active = numba.njit(inline="always", **options)(_active_py)
+    _split = numba.njit(inline="always", **options)(_split_py)
     _segment = numba.njit(inline="always", **options)(_segment_py)
     _slopes_at = numba.njit(inline="always", **options)(_slopes_at_py)
     _rhs, _slopes, static_slope = (numba.njit(**options)(f) for f in _PY)
     _band_factor = numba.njit(**options)(rosenbrock.band_factor)
     _band_solve = numba.njit(**options)(rosenbrock.band_solve)
-    return _Kernels(_rhs, _slopes, static_slope, numba.njit(**options)(_rodas3_py))
+    rodas3, nonlinearity = (numba.njit(**options)(f) for f in (_rodas3_py, _nonlinearity_py))
+    return _Kernels(_rhs, _slopes, static_slope, rodas3, nonlinearity)
 
 
 def _first_call(kernel: _Kernels) -> None:
@@ -557,6 +607,9 @@ def _first_call(kernel: _Kernels) -> None:
     kernel.rhs(y, np.empty(4), *args)
     kernel.slopes(y, np.empty(3), np.empty(3), *args, *_derivatives(Muscle()))
     kernel.static_slope(np.ones(2), np.empty(2), *args[:3], *_derivatives(Muscle()))
+    frames = np.zeros(1, dtype=np.intp)
+    kernel.nonlinearity(np.ones((1, 2)), np.zeros((1, 2)), frames, np.empty(1), 1.0, 1.0,
+                        1.0, 1.0, *args)  # fmt: skip
 
 
 def _arguments(muscle: Muscle, lambda_m: float, eps0: float, gain: float) -> tuple[Array, ...]:
@@ -655,6 +708,30 @@ def chain_rodas3(muscle: Muscle, lambda_m: float, eps0: float, gain: float) -> R
         return f(y, state, t_out, k, y_out, atol, rtol, attempts, *args)
 
     return run
+
+
+#: ``nonlinearity(stretch, rate, frames, out, lambda_m, k0, c_short, c_long)``
+Nonlinearity = Callable[[Array, Array, NDArray[np.intp], Array, float, float, float, float], None]
+
+
+def frame_nonlinearity(muscle: Muscle) -> Nonlinearity | None:
+    """``nonlinearity(stretch, rate, frames, out, lambda_m, k0, c_short, c_long)``:
+    :func:`muscle_core.measurement.nonlinearity`'s per-frame measure compiled for this
+    muscle (:func:`_nonlinearity_py`), or None where :func:`chain_rhs` does not apply.
+    numpy's evaluation of F_A's sines over every frame was most of a growth fit (1.5 ms
+    at N = 17, 8.5 ms at N = 200, on a dashboard run)."""
+    kernel = _compiled()
+    if kernel is None or not _applies(muscle):
+        return None
+    f, args = kernel.nonlinearity, _arguments(muscle, 0.0, 1.0, 1.0)
+
+    def nonlinearity(
+        stretch: Array, rate: Array, frames: NDArray[np.intp], out: Array, lambda_m: float,
+        k0: float, c_short: float, c_long: float,
+    ) -> None:  # fmt: skip
+        f(stretch, rate, frames, out, lambda_m, k0, c_short, c_long, *args)
+
+    return nonlinearity
 
 
 def static_slope(muscle: Muscle) -> Callable[[ArrayLike], Array] | None:

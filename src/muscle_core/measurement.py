@@ -33,6 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from .kernels import frame_nonlinearity
 from .muscle import HillForce
 from .results import SimulationResult
 
@@ -122,6 +123,13 @@ def nonlinearity(
     # the start has no strain rates yet (its damping is not measured): it borrows frame 1
     todo = np.union1d(want, [1]) if n_frames > 1 and want.size and want[0] == 0 else want
     out = np.full(n_frames, np.nan)
+    compiled = frame_nonlinearity(chain.muscle)
+    if compiled is not None:  # the same formulas, one pass per frame (kernels)
+        stretch = np.ascontiguousarray(result.stretch, dtype=float)
+        rate = np.ascontiguousarray(result.strain_rate, dtype=float)
+        compiled(stretch, rate, todo.astype(np.intp), out, float(lam_m[0]), float(k0[0]),
+                 c_short, c_long)  # fmt: skip
+        todo = todo[:0]
     step = max(1, chunk // max(n, 1))
     for a in range(0, todo.size, step):
         idx = todo[a : a + step]
