@@ -45,6 +45,8 @@ updates   one session per case, sequential moves of lambda_M and chi_BM at N = 1
           and N = 200 (each to a value not reached before: every move is solved), and
           of N (17 <-> 1000): server CPU per move, latency, bytes and PATCH-DOC
           messages sent per update (every server patch until it settles).
+updates_paired  the same cases with the apps (minimal left out) served at once, every
+          move made on each app in turn (order alternating) and to the same value.
 rate      ``--rate-sessions`` sessions moving lambda_M back to back for ``--rate-seconds``:
           answered updates per second of one process, server CPU per update (server
           process and worker processes apart), the share of moves to a setting reached
@@ -598,17 +600,21 @@ async def scenario_pages(servers: list[Server], pages: int, quiet: float) -> dic
     return out
 
 
+#: the cases of a move's cost: (label, query, slider span)
+UPDATE_PLAN = (
+    ("lambda_m, N = 17", "", LAMBDA),
+    ("chi_bm, N = 17", "", CHI),
+    ("lambda_m, N = 200", "?segments=200", LAMBDA),
+    ("chi_bm, N = 200", "?segments=200", CHI),
+    ("lambda_m, N = 1000", "?segments=1000", LAMBDA),
+)
+
+
 async def scenario_updates(server: Server, moves: int, seed: int) -> dict[str, Any]:
     """Sequential moves, one session per case: server CPU, latency and bytes per move."""
     rng = np.random.default_rng(seed)
     cases: dict[str, Any] = {}
-    plan = [
-        ("lambda_m, N = 17", "", LAMBDA),
-        ("chi_bm, N = 17", "", CHI),
-        ("lambda_m, N = 200", "?segments=200", LAMBDA),
-        ("chi_bm, N = 200", "?segments=200", CHI),
-        ("lambda_m, N = 1000", "?segments=1000", LAMBDA),
-    ]
+    plan = list(UPDATE_PLAN)
     if server.name == "minimal":
         plan = [("slope", "", (0.0, 2.0))]
     for label, query, span in plan:
@@ -652,6 +658,53 @@ async def scenario_updates(server: Server, moves: int, seed: int) -> dict[str, A
         cases["N 17 -> 1000"] = _update_summary(ups[0::2], cpus[0::2])
         await s.close()
     return cases
+
+
+async def scenario_updates_paired(servers: list[Server], moves: int, seed: int) -> dict[str, Any]:
+    """The ``updates`` cases with every app served at once and their moves interleaved
+    (app order alternating by move), each app moved to the same values: a paired
+    comparison, in which an hour's load and the order of the apps weigh on both alike.
+    Per app and case as ``updates``; with two apps, also the median of the per-move
+    differences of server CPU (second minus first)."""
+    rng = np.random.default_rng(seed)
+    out: dict[str, dict[str, Any]] = {srv.name: {} for srv in servers}
+    for label, query, span in UPDATE_PLAN:
+        log(f"  paired: {label}")
+        sessions = [LightSession(srv.base, srv.app_path, query) for srv in servers]
+        for s in sessions:
+            await s.open()
+        await asyncio.sleep(1.5)  # a first page of other settings computes after opening
+        idle = [srv.idle_rate(1.0) for srv in servers]
+        sliders = [s.slider(*span) for s in sessions]
+        seen = {sliders[0].value}
+        rows: list[list[tuple[Update, float, tuple[float, float]]]] = [[] for _ in servers]
+        for k in range(moves):
+            value = on_grid(sliders[0], rng, lambda v, seen=seen: v not in seen)
+            seen.add(value)
+            order = list(range(len(servers)))
+            if k % 2:
+                order.reverse()
+            for i in order:
+                srv, s, slider = servers[i], sessions[i], sliders[i]
+                c0 = srv.cpu_split()
+                up = await s.move(slider, value)
+                dt = time.perf_counter() - up.sent
+                c1 = srv.cpu_split()
+                cpu = sum(c1) - sum(c0) - idle[i] * dt
+                rows[i].append((up, cpu, (c1[0] - c0[0], c1[1] - c0[1])))
+        for srv, rs in zip(servers, rows, strict=True):
+            case = _update_summary([r[0] for r in rs], [r[1] for r in rs])
+            case["server_process_ms_p50"] = _r(1e3 * statistics.median(r[2][0] for r in rs), 2)
+            case["workers_ms_p50"] = _r(1e3 * statistics.median(r[2][1] for r in rs), 2)
+            out[srv.name][label] = case
+        if len(servers) == 2:
+            diff = [b[1] - a[1] for a, b in zip(rows[0], rows[1], strict=True)]
+            out[servers[1].name][label]["paired_cpu_ms_minus_first_p50"] = _r(
+                1e3 * statistics.median(diff), 2
+            )
+        for s in sessions:
+            await s.close()
+    return out
 
 
 def _update_summary(ups: list[Update], cpus: list[float]) -> dict[str, Any]:
@@ -871,6 +924,16 @@ def log(text: str) -> None:
     print(f"[{time.strftime('%H:%M:%S')}] {text}", file=sys.stderr, flush=True)
 
 
+def _renewed(srv: Server) -> Server:
+    """A fresh server of the same app and settings (a new process, a new port)."""
+    path = srv.env.get("PYTHONPATH")
+    workers = srv.env.get("MUSCLE_DASHBOARD_PROCESSES")
+    new = Server(srv.name, srv.app, Path(path) if path else None, srv.deploy, srv.procs)
+    if workers is not None:
+        new.env["MUSCLE_DASHBOARD_PROCESSES"] = workers
+    return new
+
+
 async def run(a: argparse.Namespace) -> dict[str, Any]:
     tmp = tempfile.TemporaryDirectory(prefix="classroom-old-")
     servers: dict[str, Server] = {}
@@ -909,6 +972,21 @@ async def run(a: argparse.Namespace) -> dict[str, Any]:
             _print(doc["results"]["pages"])
             for srv in servers.values():
                 srv.stop()
+        if "updates_paired" in a.only:
+            for name in servers:
+                servers[name] = _renewed(servers[name])
+            paired = [srv for name, srv in servers.items() if not name.startswith("minimal")]
+            for srv in paired:
+                srv.start()
+                if srv.procs > 1:
+                    await warm_up(srv)
+            log("paired updates: " + ", ".join(srv.name for srv in paired))
+            doc["results"]["updates_paired"] = await scenario_updates_paired(
+                paired, a.moves, a.seed
+            )
+            _print(doc["results"]["updates_paired"])
+            for srv in paired:
+                srv.stop()
         # then one app at a time, each on a fresh server (a slow run of one app must not
         # weigh on another's numbers)
         for name, srv in list(servers.items()):
@@ -916,13 +994,7 @@ async def run(a: argparse.Namespace) -> dict[str, Any]:
             for scenario in ("updates", "rate", "rate_fresh", "class"):
                 if scenario not in a.only:
                     continue
-                path = srv.env.get("PYTHONPATH")
-                workers = srv.env.get("MUSCLE_DASHBOARD_PROCESSES")
-                srv = servers[name] = Server(
-                    srv.name, srv.app, Path(path) if path else None, srv.deploy, srv.procs
-                )
-                if workers is not None:
-                    srv.env["MUSCLE_DASHBOARD_PROCESSES"] = workers
+                srv = servers[name] = _renewed(srv)
                 srv.start()
                 if srv.procs > 1 and scenario != "class":
                     await warm_up(srv)  # the class warms up itself, below
