@@ -3,8 +3,9 @@ PYTHON ?= python3
 VENV   ?= .venv
 BIN     = $(VENV)/bin
 PORT   ?= 5006
+HOST   ?= localhost
 
-.PHONY: setup chromium nginx serve test lint bench reproduce
+.PHONY: setup chromium nginx serve class test lint bench reproduce
 
 $(BIN)/muscle-core: pyproject.toml requirements.lock
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -28,6 +29,12 @@ nginx:
 
 serve: setup
 	$(BIN)/panel serve app --port $(PORT) --address 0.0.0.0 --allow-websocket-origin localhost:$(PORT) --liveness --show
+
+# A class from this machine, served as the lab image serves it (deploy/entrypoint.py: one
+# process per core, at most two, behind nginx; the lab's limits). HOST: the name the
+# students' browsers use for this machine.
+class: setup nginx
+	exec env PANEL_PORT=$(PORT) PANEL_ALLOW_WEBSOCKET_ORIGIN=$(HOST):$(PORT) $(BIN)/python deploy/entrypoint.py
 
 # pytest exits 5 when it collects nothing; that is not a pass.
 test: setup chromium nginx

@@ -24,6 +24,7 @@ import ctypes
 import json
 import os
 import re
+import resource
 import shutil
 import signal
 import socket
@@ -75,6 +76,20 @@ def _listen(address: str, port: int) -> str:
     return f"[{address}]:{port}" if ":" in address else f"{address}:{port}"
 
 
+#: nginx's open files and connections: a websocket holds two connections, so nginx's
+#: default 1024 would be about 500 tabs, and an outsider's idle sockets would take the rest
+NGINX_FILES, NGINX_CONNECTIONS = 40_000, 16_384
+
+
+def open_files() -> tuple[int, int]:
+    """(worker_rlimit_nofile, worker_connections): NGINX_FILES and NGINX_CONNECTIONS, at
+    most this process's hard limit on open files, which nginx may not raise (outside
+    Docker here: 20000, and nginx logged "setrlimit(RLIMIT_NOFILE, 40000) failed")."""
+    hard = resource.getrlimit(resource.RLIMIT_NOFILE)[1]
+    files = NGINX_FILES if hard == resource.RLIM_INFINITY else min(NGINX_FILES, hard)
+    return files, min(NGINX_CONNECTIONS, files)
+
+
 def nginx_config(
     address: str, port: int, backends: Sequence[int], workdir: str, forwarded: bool
 ) -> str:
@@ -112,15 +127,14 @@ def nginx_config(
         f"    {kind}_temp_path {workdir}/{kind};\n"
         for kind in ("client_body", "proxy", "fastcgi", "uwsgi", "scgi")
     )
+    files, connections = open_files()
     return (
         "daemon off;\n"
         "worker_processes 1;\n"
-        # a websocket holds two connections: nginx's default 1024 would be about 500
-        # tabs, and an outsider's idle sockets would take the rest
-        "worker_rlimit_nofile 40000;\n"
+        f"worker_rlimit_nofile {files};\n"
         f"pid {workdir}/nginx.pid;\n"
         "error_log stderr warn;\n"
-        "events { worker_connections 16384; }\n"
+        f"events {{ worker_connections {connections}; }}\n"
         "http {\n"
         "    access_log off;\n"
         "    server_tokens off;\n"
@@ -173,6 +187,14 @@ def supervise(
                 preexec_fn=_die_with_parent,
             )
             children[proc.pid] = "nginx"
+            # the servers' own "app running at" lines name their loopback ports
+            print(
+                f"muscle-core lab server: nginx listens on {address}:{port} for the "
+                f"{len(servers)} servers (127.0.0.1:{', '.join(map(str, backends))}); "
+                "students open /app there",
+                file=sys.stderr,
+                flush=True,
+            )
         while ended is None:
             pid, code = os.waitpid(-1, 0)  # any child, our servers' orphans included
             name = children.pop(pid, None)

@@ -29,6 +29,7 @@ from __future__ import annotations
 import itertools
 import logging
 import os
+import signal
 import site
 import sys
 import threading
@@ -146,6 +147,9 @@ class Background:
 
 
 def _start_worker(app_dir: str, flags: Any) -> None:
+    # Ctrl-C in the server's terminal reaches its whole process group: the server stops
+    # its workers itself, and a worker interrupted in its start printed a traceback
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     site.addsitedir(app_dir)  # this package, importable in a spawned process
     runner.worker_start(flags)
 

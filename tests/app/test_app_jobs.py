@@ -111,6 +111,24 @@ def test_a_worker_starts_with_glibcs_own_malloc_thresholds(monkeypatch):
         work.pool.shutdown(wait=True)
 
 
+def test_a_worker_outlives_a_ctrl_c_in_the_servers_terminal():
+    """Ctrl-C sends SIGINT to the server's whole process group; the server ends its
+    workers itself, so a worker ignores it (it died with a traceback when hit during
+    its start, and an idle one broke the pool)."""
+    import os
+    import signal
+    import time
+
+    work = jobs.ProcessWork(1)
+    try:
+        pid = work.pool.submit(os.getpid).result(timeout=120)
+        os.kill(pid, signal.SIGINT)
+        time.sleep(0.5)
+        assert work.pool.submit(os.getpid).result(timeout=30) == pid
+    finally:
+        work.pool.shutdown(wait=True)
+
+
 def test_two_workers_by_default_where_two_cores_are_there(monkeypatch, caplog):
     for cores, want in ((1, 1), (2, 2), (8, 2)):
         monkeypatch.setattr(jobs.os, "sched_getaffinity", lambda _pid, c=cores: set(range(c)))

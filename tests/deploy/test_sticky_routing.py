@@ -116,6 +116,24 @@ def _config(front, servers, tmp, hash_line=None):
     return conf
 
 
+@pytest.mark.parametrize(
+    "hard, files, connections",
+    [(None, 40000, 16384), (1 << 20, 40000, 16384), (20000, 20000, 16384), (4096, 4096, 4096)],
+)
+def test_nginx_asks_for_no_more_open_files_than_it_may_have(
+    monkeypatch, tmp_path, hard, files, connections
+):
+    """nginx cannot raise its open-file limit past the hard limit it inherits (it logged
+    an alert outside Docker, hard limit 20000); its connections fit in that limit."""
+    import resource
+
+    limit = resource.RLIM_INFINITY if hard is None else hard
+    monkeypatch.setattr(resource, "getrlimit", lambda what: (1024, limit))
+    conf = lab_supervisor.nginx_config("127.0.0.1", 5100, [5101], str(tmp_path), False)
+    assert f"worker_rlimit_nofile {files};" in conf
+    assert f"worker_connections {connections};" in conf
+
+
 def _run_pages(nginx_bin, tmp, front, servers, hash_line=None):
     before = [_launches(s.log()) for s in servers]
     with Nginx(nginx_bin, tmp, _config(front, servers, tmp, hash_line), front):

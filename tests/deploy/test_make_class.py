@@ -1,0 +1,24 @@
+"""``make class``: the lab image's entry point from a clone, for a class without Docker."""
+
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+@pytest.mark.skipif(shutil.which("make") is None, reason="no make")
+def test_make_class_runs_the_images_entry_point_for_the_students_host():
+    out = subprocess.run(
+        ["make", "-n", "class", "HOST=lab.example.org", "PORT=5077"],
+        cwd=REPO, capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    line = out.stdout.strip().splitlines()[-1]
+    # exec: Ctrl-C and SIGTERM reach the entry point (its supervisor), not a shell
+    assert line.startswith("exec env ")
+    assert "PANEL_PORT=5077" in line
+    assert "PANEL_ALLOW_WEBSOCKET_ORIGIN=lab.example.org:5077" in line
+    assert line.endswith("deploy/entrypoint.py")
