@@ -1,5 +1,6 @@
 """``make class``: the lab image's entry point from a clone, for a class without Docker."""
 
+import os
 import shutil
 import subprocess
 from pathlib import Path
@@ -11,9 +12,12 @@ REPO = Path(__file__).resolve().parents[2]
 
 @pytest.mark.skipif(shutil.which("make") is None, reason="no make")
 def test_make_class_runs_the_images_entry_point_for_the_students_host():
+    # under `make test` this is a sub-make: without the parent's flags, and with no
+    # "Leaving directory" line after the command
+    env = {k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MFLAGS", "MAKELEVEL")}
     out = subprocess.run(
-        ["make", "-n", "class", "HOST=lab.example.org", "PORT=5077"],
-        cwd=REPO, capture_output=True, text=True, timeout=60,
+        ["make", "-n", "--no-print-directory", "class", "HOST=lab.example.org", "PORT=5077"],
+        cwd=REPO, env=env, capture_output=True, text=True, timeout=60,
     )  # fmt: skip
     assert out.returncode == 0, out.stderr
     line = out.stdout.strip().splitlines()[-1]
