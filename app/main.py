@@ -29,9 +29,12 @@ if doc is not None and doc.session_context is not None:
     # every stylesheet on cdn.holoviz.org. docs/upstream-panel-websocket-session-css.md
     doc.template_variables.setdefault("dist_url", get_dist_path(cdn=False))
 location = urlstate.location_from_request(doc)
+# Bokeh's property checks on the process's first page only: every page is built by the
+# same code (muscle_dashboard.server)
+checks = server.property_checks()
 # Bokeh walks the document's whole model graph after every root added and every JS
 # callback attached; frozen, it walks once.
-with doc.models.freeze() if doc is not None else nullcontext():
+with checks(), doc.models.freeze() if doc is not None else nullcontext():
     dash = Dashboard(location=location)
     dash.template().servable(title="muscle-core", location=location)
     if doc is not None:
@@ -41,7 +44,7 @@ with doc.models.freeze() if doc is not None else nullcontext():
 if dash.build_live is not None:
     # the live figures one per turn of the loop, then onto the page: other sessions'
     # messages are handled between the steps of this page's build (Dashboard.defer_figures)
-    dash.in_turns([dash.build_figure] * dash.LIVE_FIGURES + [dash.build_live])
+    dash.in_turns([dash.build_figure] * dash.LIVE_FIGURES + [dash.build_live], around=checks)
 server.page_built()
 if doc is not None and doc.session_context is not None:
     doc.on_session_destroyed(server.session_ended)

@@ -23,7 +23,7 @@ import threading
 import time
 from collections.abc import Callable
 from concurrent.futures import Executor
-from contextlib import contextmanager
+from contextlib import AbstractContextManager, contextmanager, nullcontext
 from functools import partial
 from typing import Any
 
@@ -478,10 +478,14 @@ class Dashboard:
             # be lost. Not confirmed, not reported upstream.
             self._loop.add_callback(schedule)
 
-    def in_turns(self, steps: list[Callable[[], object]]) -> None:
+    def in_turns(
+        self,
+        steps: list[Callable[[], object]],
+        around: Callable[[], AbstractContextManager[Any]] = nullcontext,
+    ) -> None:
         """Run ``steps`` in order, one per turn of the event loop: the I/O that is ready
         meanwhile (other sessions' messages) is handled between them (a timer's callback
-        runs after it; a next-tick callback before).
+        runs after it; a next-tick callback before). Each runs inside ``around()``.
 
         Served, the steps hold this page's document lock from the first to the last, and
         Bokeh answers the browser's pull under that lock: the pulled page holds what the
@@ -490,27 +494,36 @@ class Dashboard:
             return
         context = None if self._doc is None else self._doc.session_context
         if self._loop is not None and context is not None:
-            self._loop.spawn_callback(context.with_locked_document, partial(self._steps, steps))
+            self._loop.spawn_callback(
+                context.with_locked_document, partial(self._steps, steps, around)
+            )
             return
         first, rest = steps[0], steps[1:]
         if self._loop is None:
             try:
-                first()
+                with around():
+                    first()
             finally:
-                self.in_turns(rest)
+                self.in_turns(rest, around)
             return
 
         def step() -> None:
             try:
-                first()
+                with around():
+                    first()
             finally:  # a step that fails (reported by _dispatch) leaves the others to run
                 if rest:
                     assert self._loop is not None
-                    self._loop.call_later(0.0, partial(self.in_turns, rest))
+                    self._loop.call_later(0.0, partial(self.in_turns, rest, around))
 
         self._dispatch(step)
 
-    async def _steps(self, steps: list[Callable[[], object]], doc: Any) -> None:
+    async def _steps(
+        self,
+        steps: list[Callable[[], object]],
+        around: Callable[[], AbstractContextManager[Any]],
+        doc: Any,
+    ) -> None:
         with set_curdoc(doc):
             for k, step in enumerate(steps):
                 if k:
@@ -518,7 +531,8 @@ class Dashboard:
                     # before it runs timers, and a yielded task before both
                     await asyncio.sleep(1e-6)
                 try:
-                    step()
+                    with around():  # never across the await: other sessions' checks stay on
+                        step()
                 except Exception as exc:  # keep the session: report it, build the rest
                     self._failed(exc)
 

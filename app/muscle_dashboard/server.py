@@ -24,18 +24,37 @@ logs those as one INFO line and passes every other error on
 Document validation. Bokeh checks every new document's models for consistency
 (``settings.perform_document_validation``, BOKEH_VALIDATE_DOC): the first page of the
 process is checked, and since every page is built by the same code, the others are not.
+For the same reason a page after the first is built without Bokeh's check of each
+property value against its type (:func:`property_checks`: Bokeh's own switch,
+``bokeh.core.property.validation.validate``); values set after the build, a move's and
+a browser's, are checked as before, and nothing is serialised inside the blocks it covers
+(Bokeh 3.9 then sends data-spec fields as values: docs/upstream-bokeh-validate-dataspec.md).
+Served, pages interleaved with those of the commit before (classroom.py --only pages,
+16 each, results/classroom_pages29_checks.json): 0.217 s of server CPU with the checks,
+0.202 s without (the smallest Panel page 0.109 s); in three more interleaved runs of
+12, 12 and 20 pages, 0.345 / 0.279, 0.222 / 0.211 and 0.204 / 0.185 s.
+MUSCLE_DASHBOARD_VALIDATE=1 keeps the checks on every page.
 """
 
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import gc
 import logging
 import os
 import time
+from collections.abc import Callable
+from contextlib import AbstractContextManager
 from typing import Any
 
-__all__ = ["GC_THRESHOLDS", "page_built", "quiet_closed_writes", "session_ended"]
+__all__ = [
+    "GC_THRESHOLDS",
+    "page_built",
+    "property_checks",
+    "quiet_closed_writes",
+    "session_ended",
+]
 
 log = logging.getLogger("muscle_dashboard")
 
@@ -79,6 +98,18 @@ def page_built() -> None:
     from tornado.ioloop import PeriodicCallback
 
     PeriodicCallback(_check, CHECK_PERIOD_S * 1e3).start()
+
+
+def property_checks() -> Callable[[], AbstractContextManager[Any]]:
+    """What a page's build runs inside, decided when the page starts: Bokeh's property
+    checks as usual for the process's first page (and with MUSCLE_DASHBOARD_VALIDATE=1),
+    switched off for the later ones (module). Call the result for each part of the build:
+    ``with checks(): ...``."""
+    if not _state["tuned"] or os.environ.get("MUSCLE_DASHBOARD_VALIDATE", "").strip() == "1":
+        return contextlib.nullcontext
+    from bokeh.core.property.validation import validate
+
+    return lambda: validate(False)
 
 
 def quiet_closed_writes(loop: asyncio.AbstractEventLoop) -> None:

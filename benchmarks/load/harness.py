@@ -218,7 +218,7 @@ class LabServer:
         self.dockerfile = read_dockerfile()
         self.port = free_port()
         overrides = {
-            # one server process (the image's default) unless env asks for more: the
+            # one server process unless env asks for more (the image defaults to auto): the
             # probes and measurements here are of one process (MUSCLE_LAB_NUM_PROCS runs
             # them against another count, e.g. the security probes against auto)
             "PANEL_NUM_PROCS": os.environ.get("MUSCLE_LAB_NUM_PROCS", "1"),

@@ -68,6 +68,23 @@ def test_a_page_built_and_sent_with_the_fixes_is_the_page_without_them(bokeh_own
     assert with_fixes == without
 
 
+def test_a_page_built_without_property_checks_is_the_page_built_with_them():
+    """Pages after a process's first are built without Bokeh's property checks
+    (server.property_checks): the checks change nothing in a page that passes them."""
+    from bokeh.core.property.validation import validate
+
+    checked = _normalised_json(_page())
+    with validate(False):
+        page = _page()
+    unchecked = _normalised_json(page)  # sent with the checks on (module server)
+    assert len(unchecked) > 50_000
+    assert unchecked == checked
+    # why never sent without them: Bokeh 3.9 then sends the page's fields as values
+    with validate(False):
+        sent_unchecked = _normalised_json(page)
+    assert sent_unchecked != checked and '"type": "value", "value": {"field"' in sent_unchecked
+
+
 @pytest.mark.parametrize("include_undefined", [False, True])
 def test_every_page_model_gives_bokehs_properties(bokeh_own, include_undefined):
     doc = _page()

@@ -53,6 +53,30 @@ def test_no_automatic_full_collection_once_tuned():
     assert t0 >= gc.get_threshold()[0] and t2 >= 2**30
 
 
+def test_a_page_after_the_first_is_built_without_bokehs_property_checks(monkeypatch):
+    """Bokeh's own switch, on for the process's first page, off for later ones, and on
+    again once a build's part is done (a move's and a browser's values are checked)."""
+    from bokeh.core.property.bases import validation_on
+    from bokeh.models import Slider
+
+    monkeypatch.setattr(server, "_state", {**server._state, "tuned": False})
+    monkeypatch.delenv("MUSCLE_DASHBOARD_VALIDATE", raising=False)
+    with server.property_checks()():
+        assert validation_on()
+        with pytest.raises(ValueError, match="value"):
+            Slider(start=0, end=1, value="a")
+    server._state["tuned"] = True  # the first page was built
+    later = server.property_checks()
+    with later():
+        assert not validation_on()
+    assert validation_on()
+    with later():  # each part of one build
+        assert not validation_on()
+    monkeypatch.setenv("MUSCLE_DASHBOARD_VALIDATE", "1")
+    with server.property_checks()():
+        assert validation_on()
+
+
 def test_the_page_validates_without_warnings(document):
     dash = Dashboard(executor=None)
     document.add_root(pn.Column(*dash.sidebar(), *dash.main()).get_root(document))
