@@ -34,7 +34,7 @@ serve: setup
 # process per core, at most two, behind nginx; the lab's limits). HOST: the name the
 # students' browsers use for this machine.
 class: setup nginx
-	exec env PANEL_PORT=$(PORT) PANEL_ALLOW_WEBSOCKET_ORIGIN=$(HOST):$(PORT) $(BIN)/python deploy/entrypoint.py
+	exec env PANEL_PORT='$(PORT)' PANEL_ALLOW_WEBSOCKET_ORIGIN='$(HOST):$(PORT)' $(BIN)/python deploy/entrypoint.py
 
 # pytest exits 5 when it collects nothing; that is not a pass.
 test: setup chromium nginx

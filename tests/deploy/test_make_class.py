@@ -23,6 +23,17 @@ def test_make_class_runs_the_images_entry_point_for_the_students_host():
     line = out.stdout.strip().splitlines()[-1]
     # exec: Ctrl-C and SIGTERM reach the entry point (its supervisor), not a shell
     assert line.startswith("exec env ")
-    assert "PANEL_PORT=5077" in line
-    assert "PANEL_ALLOW_WEBSOCKET_ORIGIN=lab.example.org:5077" in line
+    assert "PANEL_PORT='5077'" in line
+    assert "PANEL_ALLOW_WEBSOCKET_ORIGIN='lab.example.org:5077'" in line
     assert line.endswith("deploy/entrypoint.py")
+
+
+@pytest.mark.skipif(shutil.which("make") is None, reason="no make")
+def test_a_host_that_is_not_a_name_gets_the_entry_points_message():
+    env = {k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MFLAGS", "MAKELEVEL")}
+    out = subprocess.run(
+        ["make", "--no-print-directory", "class", "HOST=bad host!", "PORT=5077"],
+        cwd=REPO, env=env, capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert out.returncode != 0
+    assert "PANEL_ALLOW_WEBSOCKET_ORIGIN" in out.stderr and "host[:port]" in out.stderr
