@@ -76,6 +76,14 @@ def _split_at(out: Outcome) -> float | None:
     return out.verdict.time_to_split if out.verdict is not None and out.verdict.split else None
 
 
+def _loop_running() -> bool:
+    try:
+        asyncio.get_running_loop()
+    except RuntimeError:
+        return False
+    return True
+
+
 class Dashboard:
     """The whole page's state and behaviour. ``location``: Panel's Location to sync with.
 
@@ -108,6 +116,9 @@ class Dashboard:
         # for answers from other threads (_dispatch)
         self._loop = IOLoop.current() if served else None
         self._loop_thread = threading.get_ident()
+        # the loop this page was built on, served or not (Panel's /liveness builds the app
+        # without a session): answers from other threads are shown there (_dispatch)
+        self._home_loop = IOLoop.current() if _loop_running() else None
         self._holding = False
         self._t_request: dict[int, float] = {}
         self.last_update_ms: float | None = None
@@ -451,7 +462,14 @@ class Dashboard:
         """Run ``fn`` on this session's event loop (from any thread)."""
         doc = self._doc
         if doc is None or doc.session_context is None:
-            fn()
+            home = self._home_loop
+            if home is not None and threading.get_ident() != self._loop_thread:
+                # a run's future of a page without a session (the /liveness check's): not
+                # on the worker pool's thread, where it ran beside the loop's page builds
+                # and flipped Bokeh's process-wide validation switch (LiveFigure.show)
+                home.add_callback(fn)
+            else:
+                fn()
             return
 
         def on_loop() -> None:

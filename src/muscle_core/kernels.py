@@ -187,6 +187,8 @@ def _rhs_py(y, out, p, fa, fv, fp):  # pragma: no cover - compiled by numba
         if lam != lam or e != e:
             f = math.nan
         else:
+            # _split's H and A, written out: through _split this loop took 10.9-12.8 us
+            # a call at N = 200 against 9.3-10.8 us (four interleaved pairs)
             f = _active(lam, p, fa)[0] * _piece(fv, e) * activation + _piece(fp, lam)
             if chi != 0.0:
                 nh = 0.0

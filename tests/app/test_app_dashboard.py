@@ -345,3 +345,33 @@ def test_the_slow_motion_button_follows_the_split_without_bokehs_disabled(dashbo
     assert player.greyed.css and not player.slow.disabled
     dashboard.chain.lambda_m = 1.15
     assert player.slow_motion_on and not player.greyed.css and not player.slow.disabled
+
+
+def test_a_page_without_a_session_shows_a_threads_answer_on_its_own_loop():
+    """Panel's /liveness builds the app on the server's loop without a session; its runs'
+    answers came back on the worker pool's thread and were shown there, beside the
+    loop's work (once, a traceback in a probe). Now they are shown on the loop."""
+    import asyncio
+    import threading
+
+    seen: list[int] = []
+
+    async def main() -> None:
+        dash = dashboard_module.Dashboard(executor=None)
+        loop_thread = threading.get_ident()
+        done = asyncio.Event()
+
+        def show() -> None:
+            seen.append(threading.get_ident())
+            done.set()
+
+        t = threading.Thread(target=dash._dispatch, args=(show,))
+        t.start()
+        t.join()
+        await asyncio.wait_for(done.wait(), 5)
+        assert seen == [loop_thread]
+
+    asyncio.run(main())
+    # no loop: in place, as before (scripts and the in-process tests)
+    dashboard_module.Dashboard(executor=None)._dispatch(lambda: seen.append(threading.get_ident()))
+    assert seen[-1] == threading.get_ident()
