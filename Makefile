@@ -34,6 +34,7 @@ serve: setup
 # process per core, at most two, behind nginx; the lab's limits). HOST: the name the
 # students' browsers use for this machine.
 class: setup nginx
+	@if [ "$(HOST)" = localhost ]; then echo "make class: HOST=localhost: only a browser on this machine (http://localhost:$(PORT)/app) can connect; for a class, HOST=<this machine's name as the students type it>" >&2; fi
 	exec env PANEL_PORT='$(PORT)' PANEL_ALLOW_WEBSOCKET_ORIGIN='$(HOST):$(PORT)' $(BIN)/python deploy/entrypoint.py
 
 # pytest exits 5 when it collects nothing; that is not a pass.
