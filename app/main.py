@@ -12,13 +12,15 @@ from muscle_dashboard import bokeh_fixes, bokehjs_fixes, panel_fixes, server, ur
 from muscle_dashboard.dashboard import Dashboard
 from panel.io.resources import get_dist_path
 
-# three of Bokeh's per-model costs, contained: a page open took 0.36 s of server CPU,
-# 0.22 s with them (docs/upstream-bokeh-per-model-costs.md)
+# four of Bokeh's per-model costs, contained: a page open took 0.36 s of server CPU,
+# 0.22 s with the first three (docs/upstream-bokeh-per-model-costs.md)
 bokeh_fixes.install()
 # a message Panel queued while writing the page's previous one waited for the next write:
 # a click's whole answer (docs/upstream-panel-stranded-writes.md)
 panel_fixes.install()
-pn.extension(notifications=False, design="bootstrap")
+# apply_signatures: Panel rewrites every component class's __init__ signature (for IDEs'
+# completion) at each call, 2 ms of every page on a server
+pn.extension(notifications=False, design="bootstrap", apply_signatures=False)
 
 doc = pn.state.curdoc
 if doc is not None and doc.session_context is not None:

@@ -1,8 +1,8 @@
-"""Contained fixes for three costs that Bokeh 3.9 pays for every model of a page.
+"""Contained fixes for four costs that Bokeh 3.9 pays for every model of a page.
 
 A dashboard page is some 220 Bokeh models. Bokeh recomputes, for each of them, facts
-that depend only on the model's class, and reads every property to serialise the few
-that are set:
+that depend only on the model's class, and reads every property to serialise or walk
+the few that are set:
 
 1. **Serialisation** (:func:`query_properties_with_values`). ``HasProps.to_serializable``
    asks ``query_properties_with_values(include_defaults=False)``, which reads the value
@@ -20,8 +20,18 @@ that are set:
 3. **Overridden defaults** (:func:`overridden_defaults`). ``HasProps._overridden_defaults``
    merges ``__overridden_defaults__`` along the class's MRO at every read of an unset
    property; it is kept per class (read-only: Bokeh's callers only read it).
+4. **The model walk** (:func:`visit_immediate_value_references`). Bokeh finds a
+   document's models (``Document.models.recompute``, after every root or child added;
+   ``Model.references``, ``Model.select``) by reading every property that may refer to a
+   model, each unset one through its default (the theme looked up, a copy and a
+   validation), though such a default is ``None`` or another value without models. This
+   version reads the properties that are set, filled in (unstable defaults) or themed,
+   and those whose class default holds a model (in Panel 1.9 one: TooltipIcon's shared
+   Tooltip) or that have none (reading one raises, as in Bokeh; kept per class): the same models,
+   visited in the same order.
 
-Measured in-process (benchmarks/classroom_profile.py, medians of 15 pages, two runs): a
+Measured in-process for the first three (benchmarks/classroom_profile.py, medians of 15
+pages, two runs): a
 page cost 0.312-0.315 s of CPU without them and 0.177-0.182 s with them (serialising it:
 99 against 18 ms); served, 0.357 against 0.218 s (benchmarks/classroom.py).
 tests/app/test_app_bokeh_fixes.py holds each to Bokeh's own method (every model class,
@@ -42,6 +52,7 @@ from types import MappingProxyType
 from typing import Any
 
 import bokeh
+import bokeh.model.util as model_util
 from bokeh.core.has_props import HasProps
 from bokeh.core.property.descriptors import PropertyDescriptor
 from bokeh.core.property.singletons import Undefined
@@ -56,6 +67,7 @@ __all__ = [
     "overridden_defaults",
     "query_properties_with_values",
     "uninstall",
+    "visit_immediate_value_references",
 ]
 
 log = logging.getLogger("muscle_dashboard")
@@ -67,11 +79,14 @@ ORIGINAL: dict[str, Any] = {
     "query_properties_with_values": HasProps.query_properties_with_values,
     "has_unstable_default": PropertyDescriptor.has_unstable_default,
     "_overridden_defaults": HasProps.__dict__["_overridden_defaults"].__func__,
+    "visit_immediate_value_references": model_util.visit_immediate_value_references,
 }
 
 _OVERRIDDEN: dict[type, Mapping[str, Any]] = {}
 _UNSTABLE: dict[tuple[PropertyDescriptor[Any], type], bool] = {}
 _UNDEFINED: dict[type, frozenset[str]] = {}
+_READ_DEFAULTS: dict[type, frozenset[str]] = {}
+_THEMED_VALUES = HasProps.themed_values
 _warned: list[bool] = []
 
 
@@ -147,13 +162,59 @@ def query_properties_with_values(
     return result
 
 
+def _read_defaults(cls: type[HasProps]) -> frozenset[str]:
+    """The properties of ``cls`` that may refer to models and whose class default must be
+    read: one that holds a model, or none at all (reading it raises, as in Bokeh)."""
+    names = _READ_DEFAULTS.get(cls)
+    if names is None:
+        found = []
+        overridden = ORIGINAL["_overridden_defaults"](cls)
+        for name, prop in cls.properties_with_refs().items():
+            default = overridden.get(name, prop._default)
+            if default is Undefined:
+                found.append(name)
+            elif not callable(default):  # a callable one is made per instance by __init__
+                hits: list[Any] = []
+                model_util.visit_value_and_its_immediate_references(default, hits.append)
+                if hits:
+                    found.append(name)
+        names = _READ_DEFAULTS[cls] = frozenset(found)
+    return names
+
+
+def visit_immediate_value_references(value: Any, visitor: Callable[[Any], None]) -> None:
+    """Bokeh's ``bokeh.model.util.visit_immediate_value_references``, reading only the
+    properties that can hold a model: set, filled in, themed, or a default with one (or
+    without a default: Bokeh's read raises). Values are read where Bokeh's
+    ``PropertyDescriptor._get`` reads them."""
+    visit = model_util.visit_value_and_its_immediate_references
+    if not isinstance(value, HasProps):
+        visit(value, visitor)
+        return
+    cls = type(value)
+    own = value._property_values
+    unstable = value._unstable_default_values
+    if cls.themed_values is _THEMED_VALUES:  # Bokeh's: its attribute, without __getattr__
+        theme = value.__dict__.get("__themed_values__")
+    else:
+        theme = value.themed_values()
+    read = _read_defaults(cls)
+    for attr in cls.properties_with_refs():  # Bokeh's order
+        if attr in own:
+            visit(own[attr], visitor)
+        elif (theme is not None and attr in theme) or attr in read:
+            visit(getattr(value, attr), visitor)
+        elif attr in unstable:
+            visit(unstable[attr], visitor)
+
+
 def installed() -> bool:
     """Whether Bokeh uses this module's versions."""
     return HasProps.query_properties_with_values is query_properties_with_values
 
 
 def install() -> bool:
-    """Put the three in place for every Bokeh model of this process, if this Bokeh is one
+    """Put the four in place for every Bokeh model of this process, if this Bokeh is one
     they were checked on. Returns whether they are in use."""
     if installed():
         return True
@@ -174,6 +235,8 @@ def install() -> bool:
     HasProps._overridden_defaults = classmethod(overridden_defaults)  # type: ignore[assignment]
     PropertyDescriptor.has_unstable_default = has_unstable_default  # type: ignore[method-assign]
     HasProps.query_properties_with_values = query_properties_with_values  # type: ignore[method-assign]
+    # looked up as a global by collect_filtered_models and its helper, in that module
+    model_util.visit_immediate_value_references = visit_immediate_value_references
     return True
 
 
@@ -182,3 +245,4 @@ def uninstall() -> None:
     HasProps._overridden_defaults = classmethod(ORIGINAL["_overridden_defaults"])  # type: ignore[assignment]
     PropertyDescriptor.has_unstable_default = ORIGINAL["has_unstable_default"]  # type: ignore[method-assign]
     HasProps.query_properties_with_values = ORIGINAL["query_properties_with_values"]  # type: ignore[method-assign]
+    model_util.visit_immediate_value_references = ORIGINAL["visit_immediate_value_references"]

@@ -123,6 +123,81 @@ def test_every_model_class_has_bokehs_class_facts():
             assert answers[0] == answers[1], (cls, name)
 
 
+def _visits(fn, value) -> list[str]:
+    """The models ``fn`` (a visit_immediate_value_references) hands its visitor, in order
+    (by model id: Bokeh reads a model-holding default as a copy, of the same id)."""
+    seen: list[str] = []
+    fn(value, lambda obj: seen.append(obj.id))
+    return seen
+
+
+def test_the_model_walk_visits_what_bokehs_visits_for_every_page_model(bokeh_own):
+    doc = _page()
+    theirs_fn = bf.ORIGINAL["visit_immediate_value_references"]
+    visited = 0
+    for model in doc.models:
+        theirs = _visits(theirs_fn, model)
+        assert _visits(bf.visit_immediate_value_references, model) == theirs, model
+        visited += len(theirs)
+    assert visited > 500
+    # and so the whole document's models, found through Bokeh's own walk
+    ours = {m.id for m in doc.models}
+    assert bf.install()
+    doc.models.recompute()
+    assert {m.id for m in doc.models} == ours
+
+
+def test_the_model_walk_visits_what_bokehs_visits_for_every_model_class():
+    classes = _model_classes()
+    built = raised = 0
+    holding: dict[str, frozenset[str]] = {}
+    for cls in classes:
+        try:
+            model = cls()
+        except Exception:  # a model that needs arguments (the page test covers many)
+            continue
+        built += 1
+        answers = []
+        for fn in (
+            bf.ORIGINAL["visit_immediate_value_references"],
+            bf.visit_immediate_value_references,
+        ):
+            try:
+                answers.append(_visits(fn, model))
+            except UnsetValueError as exc:  # a required property never set: both raise
+                answers.append(str(exc))
+        assert answers[0] == answers[1], cls
+        raised += isinstance(answers[0], str)
+        held = bf._read_defaults(cls) - bf._undefined_by_default(cls)
+        if held:  # the class defaults it reads besides the missing ones hold a model
+            holding[cls.__name__] = held
+    assert built > 250 and raised > 0
+    # Panel 1.9's one (a Tooltip shared by every icon): read, so its model is found
+    assert holding == {"TooltipIcon": frozenset({"description"})}
+
+
+def test_the_model_walk_reads_themed_values_and_model_defaults():
+    from bokeh.core.properties import Instance, Nullable
+    from bokeh.models import ColumnDataSource, Title
+
+    plot = Plot()
+    plot.apply_theme({"title": Title(text="themed")})  # a theme's model, not a default
+    theirs = _visits(bf.ORIGINAL["visit_immediate_value_references"], plot)
+    assert plot.title.id in theirs
+    assert _visits(bf.visit_immediate_value_references, plot) == theirs
+
+    shared = ColumnDataSource()
+
+    class WithModelDefault(Model):  # a stable default that holds a model
+        __implementation__ = None
+        source = Nullable(Instance(ColumnDataSource), default=shared)
+
+    assert bf._read_defaults(WithModelDefault) == frozenset({"source"})
+    holder = WithModelDefault()
+    assert _visits(bf.visit_immediate_value_references, holder) == [shared.id]
+    assert _visits(bf.ORIGINAL["visit_immediate_value_references"], holder) == [shared.id]
+
+
 def test_overridden_defaults_cannot_be_changed_through_the_cache():
     with pytest.raises(TypeError):
         bf.overridden_defaults(Plot)["outline_line_color"] = "red"  # type: ignore[index]
