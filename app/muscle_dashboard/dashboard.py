@@ -69,6 +69,12 @@ log = logging.getLogger("muscle_dashboard")
 
 _DEFAULT = object()
 _OVERLAY_DELAY_MS = 250  # the busy indicator only for updates slower than this
+#: served, a drag's next position waits this long after an answer is shown (s): the
+#: server answers a chi_BM move at N = 17 in 20-25 ms, a browser drawing in software
+#: takes some 50 ms an answer, and unpaced a 0.3-s drag left its release's answer behind
+#: 150-240 ms of drawing (benchmarks/browser_ab.py). At most 10 answers a second follow
+#: the hand; the release is applied at once.
+DRAG_PACE_S = 0.1
 
 
 def _split_at(out: Outcome) -> float | None:
@@ -120,6 +126,7 @@ class Dashboard:
         # without a session): answers from other threads are shown there (_dispatch)
         self._home_loop = IOLoop.current() if _loop_running() else None
         self._holding = False
+        self._pacing = False  # a drag's answer was just shown (DRAG_PACE_S)
         self._t_request: dict[int, float] = {}
         self.last_update_ms: float | None = None
         self.loading = False
@@ -171,7 +178,7 @@ class Dashboard:
             self.muscle,
             self.chain,
             refuse=self.show_messages,
-            busy=lambda: self.scheduler.busy,
+            busy=lambda: self.scheduler.busy or (self._pacing and self.controls.dragging()),
             later=lambda: self.echo_with_answer,
             released=self._released,
         )
@@ -608,8 +615,19 @@ class Dashboard:
                 return
         with self._held():
             self._show(out)
-        if not self.scheduler.busy:
+        if self.scheduler.busy:
+            return
+        if self._loop is not None and self.controls.dragging():
+            # the hand is still on a slider: its newest position after DRAG_PACE_S
+            self._pacing = True
+            self._loop.call_later(DRAG_PACE_S, partial(self._dispatch, self._paced))
+        else:
             self.controls.flush()  # a slider dragged meanwhile: its newest position
+
+    def _paced(self) -> None:
+        self._pacing = False
+        if not self.scheduler.busy:
+            self.controls.flush()
 
     def _show(self, out: Outcome) -> None:
         try:

@@ -178,3 +178,52 @@ def test_the_release_supersedes_an_answer_in_work_for_an_older_position(document
     assert len(pool.jobs) == 2
     pool.finish(1)
     assert dash.current.snapshot.lambda_m == 0.85 and lam.slider.value == 0.85
+
+
+class _Timers:
+    """A stand-in for the session's loop: call_later's callbacks, run when the test says."""
+
+    def __init__(self):
+        self.due = []
+
+    def call_later(self, delay, fn):
+        self.due.append((delay, fn))
+
+    def fire(self):
+        due, self.due = self.due, []
+        for _, fn in due:
+            fn()
+
+
+def test_served_a_drags_answers_are_paced_and_its_release_is_not(document):
+    """Served, a drag's next position waits DRAG_PACE_S after an answer is shown: a
+    browser drawing in software takes longer to draw an answer than the server takes
+    to make the next, and the release's answer queued behind them. The release, a
+    typed value and a new drag's first move are applied at once."""
+    from muscle_dashboard.dashboard import DRAG_PACE_S
+
+    pool = ManualExecutor()
+    dash = _served_like(document, pool)
+    timers = dash._loop = _Timers()
+    lam = dash.controls.lambda_m
+    lam.slider.value = 1.45  # in work
+    lam.slider.value = 1.40  # waits
+    pool.finish(0)  # shown, the hand still down: 1.40 waits for the pace
+    assert len(pool.jobs) == 1 and lam.pending == 1.40
+    assert [delay for delay, _ in timers.due].count(DRAG_PACE_S) == 1  # (and the busy timer)
+    lam.slider.value = 1.35  # nothing in work, but paced: waits too
+    assert len(pool.jobs) == 1 and lam.pending == 1.35
+    timers.fire()  # the newest position, once
+    assert dash.chain.lambda_m == 1.35 and len(pool.jobs) == 2 and lam.pending is None
+    pool.finish(1)
+    lam.slider.value = 1.30  # paced
+    _release(lam.slider)  # let go: applied at once, without waiting for the timer
+    assert dash.chain.lambda_m == 1.30 and len(pool.jobs) == 3
+    pool.finish(2)  # the release's answer: not a drag's, nothing paced after it
+    timers.fire()  # the earlier pace ends: nothing waits
+    assert len(pool.jobs) == 3 and DRAG_PACE_S not in [delay for delay, _ in timers.due]
+    lam.slider.value = 1.20  # a new drag's first move: at once
+    assert dash.chain.lambda_m == 1.20 and len(pool.jobs) == 4
+    pool.finish(3)
+    lam.box.value = 1.1  # typed: at once
+    assert dash.chain.lambda_m == 1.1 and len(pool.jobs) == 5
