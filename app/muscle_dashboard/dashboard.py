@@ -72,9 +72,10 @@ _OVERLAY_DELAY_MS = 250  # the busy indicator only for updates slower than this
 #: served, a drag's next position waits this long after an answer is shown (s): the
 #: server answers a chi_BM move at N = 17 in 20-25 ms, a browser drawing in software
 #: takes some 50 ms an answer, and unpaced a 0.3-s drag left its release's answer behind
-#: 150-240 ms of drawing (benchmarks/browser_ab.py). At most 10 answers a second follow
-#: the hand; the release is applied at once.
-DRAG_PACE_S = 0.1
+#: 150-240 ms of drawing (benchmarks/browser_ab.py; 0.06 s did better than 0.1 s, 12
+#: rounds each: dragged lambda_M 122 / 141 ms, chi_BM 135 / 145 ms). The release is
+#: applied at once.
+DRAG_PACE_S = 0.06
 
 
 def _split_at(out: Outcome) -> float | None:
