@@ -198,6 +198,32 @@ def test_the_model_walk_reads_themed_values_and_model_defaults():
     assert _visits(bf.ORIGINAL["visit_immediate_value_references"], holder) == [shared.id]
 
 
+def test_the_value_walk_visits_what_bokehs_visits_in_every_kind_of_value(bokeh_own):
+    from dataclasses import dataclass
+
+    from bokeh.core.has_props import HasProps
+    from bokeh.core.properties import Instance, List
+    from bokeh.models import ColumnDataSource, Range1d
+
+    a, b, c = ColumnDataSource(), Range1d(), Plot()
+
+    class Holder(HasProps):  # a HasProps that is not a Model: walked into
+        items = List(Instance(Model))
+
+    @dataclass
+    class Pair:
+        first: object
+        second: object
+
+    value = [
+        1, 2.5, "x", None, (a, [b, {"k": c, a: (b,)}]), Pair(c, [a]), Holder(items=[b, c]),
+        {1, 2}, frozenset(),
+    ]  # fmt: skip
+    theirs = _visits(bf.ORIGINAL["visit_value_and_its_immediate_references"], value)
+    assert theirs == [a.id, b.id, c.id, a.id, b.id, c.id, a.id, b.id, c.id]
+    assert _visits(bf.visit_value_and_its_immediate_references, value) == theirs
+
+
 def test_overridden_defaults_cannot_be_changed_through_the_cache():
     with pytest.raises(TypeError):
         bf.overridden_defaults(Plot)["outline_line_color"] = "red"  # type: ignore[index]
