@@ -69,12 +69,12 @@ log = logging.getLogger("muscle_dashboard")
 
 _DEFAULT = object()
 _OVERLAY_DELAY_MS = 250  # the busy indicator only for updates slower than this
-#: served, a drag's next position waits this long after an answer is shown (s): the
-#: server answers a chi_BM move at N = 17 in 20-25 ms, a browser drawing in software
-#: takes some 50 ms an answer, and unpaced a 0.3-s drag left its release's answer behind
-#: 150-240 ms of drawing (benchmarks/browser_ab.py; 0.06 s did better than 0.1 s, 12
-#: rounds each: dragged lambda_M 122 / 141 ms, chi_BM 135 / 145 ms). The release is
-#: applied at once.
+#: served, a drag's next position waits this long after an answer is shown (s), so that
+#: a drag asks for fewer answers than the server could make (a 2-s sweep of lambda_M at
+#: N = 17: 27 answers against 38, the plots still following the hand: the longest gap
+#: 118 ms against 95). The release is applied at once. Its effect on a drag's latency in
+#: the browser is within the machine's spread (benchmarks/browser_ab.py, four runs of
+#: 8-12 rounds: chi_BM -3, -26, -23, +35 ms; lambda_M +10, +8, -10, +1 ms).
 DRAG_PACE_S = 0.06
 
 
