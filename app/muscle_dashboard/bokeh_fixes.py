@@ -27,10 +27,12 @@ the few that are set:
    model, each unset one through its default (the theme looked up, a copy and a
    validation), though such a default is ``None`` or another value without models, and
    runs ``from .model import Model`` for every value it visits. This version reads the
-   properties that are set, filled in (unstable defaults) or themed, and those whose
-   class default holds a model (in Panel 1.9 one: TooltipIcon's shared Tooltip) or that
-   have none (reading one raises, as in Bokeh; kept per class), with Model imported
-   once: the same models, visited in the same order. One ``recompute()`` of a page of
+   properties that are set, filled in (unstable defaults) or themed, and, where a
+   default is not filled in, those whose class default is made per instance (a
+   constructor's ``Intrinsic`` or ``destroy`` leaves it unfilled), holds a model (in
+   Panel 1.9 one: TooltipIcon's shared Tooltip) or is missing (reading it raises, as in
+   Bokeh); kept per class, with Model imported once: the same models, visited in the
+   same order. One ``recompute()`` of a page of
    642 models (every tab built): 41 ms in Bokeh, 9 ms with it.
 
 Measured in-process for the first three (benchmarks/classroom_profile.py, medians of 15
@@ -173,17 +175,19 @@ def query_properties_with_values(
 
 
 def _read_defaults(cls: type[HasProps]) -> frozenset[str]:
-    """The properties of ``cls`` that may refer to models and whose class default must be
-    read: one that holds a model, or none at all (reading it raises, as in Bokeh)."""
+    """The properties of ``cls`` that may refer to models and whose default must be read
+    when it is not filled in: one made per instance (callable; ``__init__`` fills those
+    in, unless a constructor argument of ``Intrinsic`` skipped it or ``destroy`` cleared
+    it), one that holds a model, or none at all (reading it raises, as in Bokeh)."""
     names = _READ_DEFAULTS.get(cls)
     if names is None:
         found = []
         overridden = ORIGINAL["_overridden_defaults"](cls)
         for name, prop in cls.properties_with_refs().items():
             default = overridden.get(name, prop._default)
-            if default is Undefined:
+            if default is Undefined or callable(default):
                 found.append(name)
-            elif not callable(default):  # a callable one is made per instance by __init__
+            else:
                 hits: list[Any] = []
                 visit_value_and_its_immediate_references(default, hits.append)
                 if hits:
@@ -226,7 +230,10 @@ def visit_immediate_value_references(value: Any, visitor: Callable[[Any], None])
         visit(value, visitor)
         return
     cls = type(value)
-    own = value._property_values
+    own = getattr(value, "_property_values", None)
+    if own is None:  # before HasProps.__init__: Bokeh's walk says so when it reads
+        ORIGINAL["visit_immediate_value_references"](value, visitor)
+        return
     unstable = value._unstable_default_values
     if cls.themed_values is _THEMED_VALUES:  # Bokeh's: its attribute, without __getattr__
         theme = value.__dict__.get("__themed_values__")
@@ -235,11 +242,17 @@ def visit_immediate_value_references(value: Any, visitor: Callable[[Any], None])
     read = _read_defaults(cls)
     for attr in cls.properties_with_refs():  # Bokeh's order
         if attr in own:
-            visit(own[attr], visitor)
-        elif (theme is not None and attr in theme) or attr in read:
-            visit(getattr(value, attr), visitor)
+            child = own[attr]
+        elif theme is not None and attr in theme:
+            child = getattr(value, attr)
         elif attr in unstable:
-            visit(unstable[attr], visitor)
+            child = unstable[attr]
+        elif attr in read:
+            child = getattr(value, attr)
+        else:
+            continue
+        # Bokeh's read refuses a value never set (Required: UnsetValueError)
+        visit(getattr(value, attr) if child is Undefined else child, visitor)
 
 
 def installed() -> bool:

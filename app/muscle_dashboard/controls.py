@@ -31,6 +31,7 @@ and the release applied that older value (4 of 30 fast drags in Chromium before 
 
 from __future__ import annotations
 
+import time
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from typing import Any
@@ -61,6 +62,9 @@ Refuse = Callable[[list[str]], None]
 INPUT_CSS = ".bk-input { font-size: inherit; }"
 #: a button's label wraps (Bokeh's .bk-btn does not) rather than overflow its column
 WRAP_LABEL = ".bk-btn { white-space: normal; }"
+#: a drag without a move for this long has ended (s): BokehJS sends ``value_throttled``
+#: only when it changes, so a release where the previous one was leaves no message
+DRAG_IDLE_S = 1.0
 
 
 def _bounds(p: param.Parameter) -> tuple[float, float]:
@@ -167,8 +171,9 @@ class SliderControl(_Control):
         self._hand: Any = None
         #: the hand let go of the slider (ModelControls)
         self.released: Callable[[], None] = lambda: None
-        #: positions the hand set since it last let go
+        #: positions the hand set since it last let go, and when the last was set
         self._moves = 0
+        self._moved_at = 0.0
 
     def _build(self) -> Any:
         v = self.value
@@ -203,8 +208,10 @@ class SliderControl(_Control):
         """Has the hand moved the handle more than once without letting go? BokehJS sends
         ``value_throttled`` only at a release. A click on the track (or a key) sends one
         position and its release in one message: not a drag, so its answer, which may be
-        shown before the release is read, writes the address in the same message."""
-        return self._moves > 1
+        shown before the release is read, writes the address in the same message. A
+        drag whose hand has not moved for DRAG_IDLE_S has ended: its release may not
+        come (BokehJS sends ``value_throttled`` only when it changes)."""
+        return self._moves > 1 and time.monotonic() - self._moved_at < DRAG_IDLE_S
 
     def _rounded(self, raw: Any) -> Any:
         return round(raw) if self.integer else round(float(raw), 10)
@@ -216,7 +223,7 @@ class SliderControl(_Control):
             # for good, and showing it would hold up the release's (the page is busy
             # enough in a drag); the newest position supersedes it now
             self.flush()
-        elif not self.dragging:
+        else:
             self.released()
 
     def _show(self, value: Any) -> None:
@@ -238,9 +245,15 @@ class SliderControl(_Control):
             self._set(new)
 
     def _slid(self, _attr: str, _old: Any, new: Any) -> None:
-        if not self._syncing and new != self.value:
+        if not self._syncing and new == self.value and self.pending is not None:
+            # back where the model is: the position that waited is not the hand's now
+            self.pending = None
+            self._moves += 1
+            self._moved_at = time.monotonic()
+        elif not self._syncing and new != self.value:
             value = self._rounded(new)
             self._moves += 1
+            self._moved_at = time.monotonic()
             if self.busy():  # a drag: the newest position waits for the answer in work
                 self.pending = value
                 return

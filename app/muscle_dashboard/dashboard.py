@@ -128,6 +128,7 @@ class Dashboard:
         self._home_loop = IOLoop.current() if _loop_running() else None
         self._holding = False
         self._pacing = False  # a drag's answer was just shown (DRAG_PACE_S)
+        self._paces = 0  # the newest pace's number (an older timer leaves it alone)
         self._t_request: dict[int, float] = {}
         self.last_update_ms: float | None = None
         self.loading = False
@@ -621,11 +622,15 @@ class Dashboard:
         if self._loop is not None and self.controls.dragging():
             # the hand is still on a slider: its newest position after DRAG_PACE_S
             self._pacing = True
-            self._loop.call_later(DRAG_PACE_S, partial(self._dispatch, self._paced))
+            self._paces += 1
+            paced = partial(self._paced, self._paces)
+            self._loop.call_later(DRAG_PACE_S, partial(self._dispatch, paced))
         else:
             self.controls.flush()  # a slider dragged meanwhile: its newest position
 
-    def _paced(self) -> None:
+    def _paced(self, pace: int) -> None:
+        if pace != self._paces:
+            return  # a newer answer's pace is on
         self._pacing = False
         if not self.scheduler.busy:
             self.controls.flush()

@@ -7,6 +7,7 @@ import bokeh
 import pytest
 from bokeh.core.has_props import HasProps
 from bokeh.core.property.descriptors import UnsetValueError
+from bokeh.core.property.singletons import Undefined
 from bokeh.document import Document
 from bokeh.model import Model
 from bokeh.models import Plot, Slider
@@ -168,12 +169,39 @@ def test_the_model_walk_visits_what_bokehs_visits_for_every_model_class():
                 answers.append(str(exc))
         assert answers[0] == answers[1], cls
         raised += isinstance(answers[0], str)
-        held = bf._read_defaults(cls) - bf._undefined_by_default(cls)
-        if held:  # the class defaults it reads besides the missing ones hold a model
-            holding[cls.__name__] = held
+        overridden = bf.ORIGINAL["_overridden_defaults"](cls)
+        held = {  # the class defaults it reads that are values (neither made nor missing)
+            name
+            for name in bf._read_defaults(cls)
+            if not callable(d := overridden.get(name, cls.lookup(name).property._default))
+            and d is not Undefined
+        }
+        if held:  # hold a model
+            holding[cls.__name__] = frozenset(held)
     assert built > 250 and raised > 0
     # Panel 1.9's one (a Tooltip shared by every icon): read, so its model is found
     assert holding == {"TooltipIcon": frozenset({"description"})}
+
+
+def test_the_model_walk_reads_defaults_that_were_never_filled_in(bokeh_own):
+    """A callable default skipped by a constructor's Intrinsic (Bokeh's own
+    DataTable.from_data makes such columns) or cleared by destroy(): Bokeh's read makes
+    it, and visits it; so does this walk."""
+    from bokeh.core.property.singletons import Intrinsic
+    from bokeh.models import TableColumn
+
+    column = TableColumn(formatter=Intrinsic)
+    assert "formatter" not in column._unstable_default_values  # not filled in
+    ours = _visits(bf.visit_immediate_value_references, column)
+    theirs = _visits(
+        bf.ORIGINAL["visit_immediate_value_references"], TableColumn(formatter=Intrinsic)
+    )
+    assert len(ours) == len(theirs) == 2  # the formatter made by the read, and the editor
+    assert ours[0] == column.formatter.id
+    plot = Plot()
+    plot.destroy()
+    theirs = _visits(bf.ORIGINAL["visit_immediate_value_references"], plot)
+    assert _visits(bf.visit_immediate_value_references, plot) == theirs
 
 
 def test_the_model_walk_reads_themed_values_and_model_defaults():

@@ -227,3 +227,64 @@ def test_served_a_drags_answers_are_paced_and_its_release_is_not(document):
     pool.finish(3)
     lam.box.value = 1.1  # typed: at once
     assert dash.chain.lambda_m == 1.1 and len(pool.jobs) == 5
+
+
+def test_a_hand_back_at_the_models_value_drops_the_position_that_waited(document):
+    """A drag moves on while 1.45 is in work, then comes back to exactly 1.45: the
+    position that waited is not the hand's any more, and must not be applied (it would
+    leave the handle at 1.45 and the plots, box and address at 1.40)."""
+    pool = ManualExecutor()
+    dash = _served_like(document, pool)
+    lam = dash.controls.lambda_m
+    lam.slider.value = 1.45  # in work
+    lam.slider.value = 1.40  # waits
+    lam.slider.value = 1.45  # back where the model is
+    assert lam.pending is None
+    pool.finish(0)
+    assert len(pool.jobs) == 1 and dash.chain.lambda_m == 1.45
+    assert dash.current.snapshot.lambda_m == 1.45
+
+
+def test_a_drag_whose_release_never_comes_ends_when_the_hand_rests(document, monkeypatch):
+    """BokehJS sends value_throttled only when it changes: a drag released where the
+    previous release was sends nothing. After DRAG_IDLE_S without a move the drag has
+    ended (its answers are not paced, the address is written)."""
+    from muscle_dashboard import controls
+
+    clock = [100.0]
+    monkeypatch.setattr(controls.time, "monotonic", lambda: clock[0])
+    pool = ManualExecutor()
+    dash = _served_like(document, pool)
+    dash._loop = _Timers()
+    lam = dash.controls.lambda_m
+    lam.slider.value = 1.45
+    lam.slider.value = 1.40  # a drag, and no release follows
+    assert lam.dragging
+    clock[0] += controls.DRAG_IDLE_S / 2
+    assert lam.dragging  # a hand holding still for a moment is still dragging
+    clock[0] += controls.DRAG_IDLE_S
+    assert not lam.dragging and not dash.controls.dragging()
+    pool.finish(0)  # an answer after the drag ended: the waiting position at once
+    assert dash.chain.lambda_m == 1.40 and len(pool.jobs) == 2
+
+
+def test_an_older_pace_leaves_a_newer_one_alone(document):
+    """Each answer of a drag starts its own pace; the timer of an earlier one, firing
+    late, must not end the newer pace early."""
+    from muscle_dashboard.dashboard import DRAG_PACE_S
+
+    pool = ManualExecutor()
+    dash = _served_like(document, pool)
+    timers = dash._loop = _Timers()
+    lam = dash.controls.lambda_m
+    lam.slider.value = 1.45
+    lam.slider.value = 1.40
+    pool.finish(0)  # pace 1
+    old = [fn for delay, fn in timers.due if delay == DRAG_PACE_S]
+    lam.slider.value = 1.35
+    dash._paced(dash._paces)  # pace 1 ends: 1.35 requested
+    pool.finish(1)  # pace 2 begins
+    lam.slider.value = 1.30  # waits for pace 2
+    for fn in old:
+        fn()  # pace 1's timer, late
+    assert lam.pending == 1.30 and len(pool.jobs) == 2  # still paced
