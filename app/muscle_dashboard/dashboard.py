@@ -36,7 +36,7 @@ from muscle_core.chain import Chain
 from muscle_core.muscle import Muscle
 
 from . import layout, text, urlstate
-from .controls import ModelControls, Presets
+from .controls import DRAG_IDLE_S, ModelControls, Presets
 from .held import held, track
 from .jobs import EXECUTOR, Background, Scheduler, default_runs
 from .runner import (
@@ -625,8 +625,16 @@ class Dashboard:
             self._paces += 1
             paced = partial(self._paced, self._paces)
             self._loop.call_later(DRAG_PACE_S, partial(self._dispatch, paced))
+            # a release that sends nothing (where the previous one was) ends the drag
+            # once the hand rests: the address of what is on screen then
+            rested = partial(self._dispatch, self._drag_rested)
+            self._loop.call_later(DRAG_IDLE_S + DRAG_PACE_S, rested)
         else:
             self.controls.flush()  # a slider dragged meanwhile: its newest position
+
+    def _drag_rested(self) -> None:
+        if not self.controls.dragging():
+            self._released()
 
     def _paced(self, pace: int) -> None:
         if pace != self._paces:

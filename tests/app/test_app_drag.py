@@ -255,17 +255,24 @@ def test_a_drag_whose_release_never_comes_ends_when_the_hand_rests(document, mon
     monkeypatch.setattr(controls.time, "monotonic", lambda: clock[0])
     pool = ManualExecutor()
     dash = _served_like(document, pool)
-    dash._loop = _Timers()
+    timers = dash._loop = _Timers()
+    searches = _watched_address(dash)
     lam = dash.controls.lambda_m
     lam.slider.value = 1.45
-    lam.slider.value = 1.40  # a drag, and no release follows
+    lam.slider.value = 1.40  # waits
+    pool.finish(0)  # shown during the drag: paced
+    timers.fire()  # the pace ends: 1.40 requested; the hand still down (a moment ago)
+    pool.finish(1)  # 1.40 shown, the drag's last position; no release comes
+    assert dash.current.snapshot.lambda_m == 1.40 and len(searches) == 1
     assert lam.dragging
     clock[0] += controls.DRAG_IDLE_S / 2
     assert lam.dragging  # a hand holding still for a moment is still dragging
     clock[0] += controls.DRAG_IDLE_S
     assert not lam.dragging and not dash.controls.dragging()
-    pool.finish(0)  # an answer after the drag ended: the waiting position at once
-    assert dash.chain.lambda_m == 1.40 and len(pool.jobs) == 2
+    timers.fire()  # the rest check after the last answer: the address of what is shown
+    assert len(searches) == 2 and "lambda_m=1.4" in searches[-1]
+    lam.slider.value = 1.2  # a later move is a new drag's first: at once
+    assert dash.chain.lambda_m == 1.2 and len(pool.jobs) == 3
 
 
 def test_an_older_pace_leaves_a_newer_one_alone(document):
