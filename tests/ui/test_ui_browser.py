@@ -561,6 +561,42 @@ def test_a_dragged_slider_writes_the_address_at_its_release(page, server):
     assert page.console_errors == []
 
 
+def _address_has(page, name, value):
+    page.wait_for_function(
+        "([n, v]) => Math.abs(Number(new URLSearchParams(location.search).get(n)) - v) < 1e-9",
+        arg=[name, value],
+    )
+
+
+def test_a_release_where_the_last_one_was_still_ends_the_drag(page, server):
+    # BokehJS sends value_throttled only when it changes: a second drag released at the
+    # slider's end, as the first was, sends no release. The drag then ends when the hand
+    # rests, and the address follows (it stayed at the typed value between, and a value
+    # typed after was not written either)
+    open_page(page, server)
+    wait_verdict(page, "splits")
+    page.wait_for_timeout(1000)
+    base = page.locator(".slider-lambda_m .noUi-base").first.bounding_box()
+
+    def drag_to_the_end():
+        knob = page.locator(".slider-lambda_m .noUi-handle").first.bounding_box()
+        x, y = knob["x"] + knob["width"] / 2, knob["y"] + knob["height"] / 2
+        page.mouse.move(x, y)
+        page.mouse.down()
+        page.mouse.move(base["x"] + base["width"] + 40, y, steps=8)
+        page.mouse.up()
+
+    drag_to_the_end()
+    _address_has(page, "lambda_m", 1.7)
+    type_into(page, "lambda_m", 1.2)
+    _address_has(page, "lambda_m", 1.2)
+    drag_to_the_end()
+    _address_has(page, "lambda_m", 1.7)
+    type_into(page, "lambda_m", 1.25)
+    _address_has(page, "lambda_m", 1.25)
+    assert page.console_errors == []
+
+
 # The legends' views of the displayed plots, by plot title (first 12 characters).
 _LEGENDS = (
     _VIEWS
