@@ -47,6 +47,10 @@ updates   one session per case, sequential moves of lambda_M and chi_BM at N = 1
           messages sent per update (every server patch until it settles).
 updates_paired  the same cases with the apps (minimal left out) served at once, every
           move made on each app in turn (order alternating) and to the same value.
+drags     the apps (minimal left out) served at once, one session each; ``--drags``
+          2-s drags of lambda_M at N = 17 over 0.8-1.5 and back, on each app in turn:
+          the slider's value alone at 60 moves a second (as BokehJS sends while the hand
+          moves), then its release (value_throttled): server CPU and messages per drag.
 rate      ``--rate-sessions`` sessions moving lambda_M back to back for ``--rate-seconds``:
           answered updates per second of one process, server CPU per update (server
           process and worker processes apart), the share of moves to a setting reached
@@ -707,6 +711,63 @@ async def scenario_updates_paired(servers: list[Server], moves: int, seed: int) 
     return out
 
 
+async def _drag(s: LightSession, slider: Slider, lo: float, hi: float) -> int:
+    """One 2-s drag from ``lo`` to ``hi`` at 60 moves a second, then the release; the
+    messages the server sent until 1.5 s after it."""
+    moves, rate = 120, 60.0
+    while not s._inbox.empty():
+        s._inbox.get_nowait()
+    t0 = time.perf_counter()
+    value = lo
+    for k in range(moves):
+        value = round(lo + (hi - lo) * (k + 1) / moves, 4)
+        event = {"kind": "ModelChanged", "model": {"id": slider.id}, "attr": "value"}
+        await s._send("PATCH-DOC", {"events": [event | {"new": value}]})
+        await asyncio.sleep(max(0.0, t0 + (k + 1) / rate - time.perf_counter()))
+    event = {"kind": "ModelChanged", "model": {"id": slider.id}, "attr": "value_throttled"}
+    await s._send("PATCH-DOC", {"events": [event | {"new": value}]})
+    slider.value = value
+    await asyncio.sleep(1.5)
+    sent = 0
+    while not s._inbox.empty():
+        s._inbox.get_nowait()
+        sent += 1
+    return sent
+
+
+async def scenario_drags(servers: list[Server], drags: int) -> dict[str, Any]:
+    """Drags of lambda_M, the apps in turn (order alternating): CPU and messages a drag."""
+    sessions = [LightSession(srv.base, srv.app_path) for srv in servers]
+    for s in sessions:
+        await s.open()
+    await asyncio.sleep(1.5)
+    idle = [srv.idle_rate(1.0) for srv in servers]
+    rows: list[list[tuple[float, int]]] = [[] for _ in servers]
+    for k in range(drags):
+        lo, hi = (0.8, 1.5) if k % 2 == 0 else (1.5, 0.8)
+        lo, hi = lo + 0.0003 * k, hi + 0.0003 * k  # new settings each drag
+        order = list(range(len(servers)))
+        if k % 2:
+            order.reverse()
+        for i in order:
+            srv, s = servers[i], sessions[i]
+            c0, t0 = srv.cpu(), time.perf_counter()
+            sent = await _drag(s, s.slider(*LAMBDA), lo, hi)
+            cpu = srv.cpu() - c0 - idle[i] * (time.perf_counter() - t0)
+            rows[i].append((cpu, sent))
+    for s in sessions:
+        await s.close()
+    return {
+        srv.name: {
+            "drags": len(rs),
+            "moves_per_drag": 120,
+            "server_cpu_s_per_drag_p50": _r(statistics.median(r[0] for r in rs)),
+            "messages_per_drag_p50": statistics.median(r[1] for r in rs),
+        }
+        for srv, rs in zip(servers, rows, strict=True)
+    }
+
+
 def _update_summary(ups: list[Update], cpus: list[float]) -> dict[str, Any]:
     done = [u for u in ups if u.latency is not None]
     return {
@@ -987,6 +1048,18 @@ async def run(a: argparse.Namespace) -> dict[str, Any]:
             _print(doc["results"]["updates_paired"])
             for srv in paired:
                 srv.stop()
+        if "drags" in a.only:
+            for name in servers:
+                servers[name] = _renewed(servers[name])
+            paired = [srv for name, srv in servers.items() if not name.startswith("minimal")]
+            for srv in paired:
+                srv.start()
+                await warm_up(srv)
+            log("drags: " + ", ".join(srv.name for srv in paired))
+            doc["results"]["drags"] = await scenario_drags(paired, a.drags)
+            _print(doc["results"]["drags"])
+            for srv in paired:
+                srv.stop()
         # then one app at a time, each on a fresh server (a slow run of one app must not
         # weigh on another's numbers)
         for name, srv in list(servers.items()):
@@ -1024,6 +1097,7 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--apps", nargs="+", default=["old", "new", "minimal"])
     p.add_argument("--only", nargs="+", default=["pages", "updates", "rate", "rate_fresh", "class"])
+    p.add_argument("--drags", type=int, default=8, help="drags per app (drags)")
     p.add_argument("--old-ref", default=OLD_APP_REF)
     p.add_argument("--pages", type=int, default=8)
     p.add_argument("--quiet", type=float, default=1.0, help="s after a page opens")
