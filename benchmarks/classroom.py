@@ -84,7 +84,7 @@ import sys
 import tempfile
 import time
 import uuid
-from collections.abc import Callable
+from collections.abc import AsyncIterator, Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -995,6 +995,27 @@ def _renewed(srv: Server) -> Server:
     return new
 
 
+@contextlib.asynccontextmanager
+async def _served_at_once(
+    servers: dict[str, Server], *, warm_all: bool
+) -> AsyncIterator[list[Server]]:
+    """The apps but the smallest page, each on a fresh server, all served at once (the
+    paired scenarios); warmed up (every one, or those of several processes, whose
+    other processes a first page leaves cold), stopped after."""
+    for name in servers:
+        servers[name] = _renewed(servers[name])
+    paired = [srv for name, srv in servers.items() if not name.startswith("minimal")]
+    try:
+        for srv in paired:
+            srv.start()
+            if warm_all or srv.procs > 1:
+                await warm_up(srv)
+        yield paired
+    finally:
+        for srv in paired:
+            srv.stop()
+
+
 async def run(a: argparse.Namespace) -> dict[str, Any]:
     tmp = tempfile.TemporaryDirectory(prefix="classroom-old-")
     servers: dict[str, Server] = {}
@@ -1034,32 +1055,17 @@ async def run(a: argparse.Namespace) -> dict[str, Any]:
             for srv in servers.values():
                 srv.stop()
         if "updates_paired" in a.only:
-            for name in servers:
-                servers[name] = _renewed(servers[name])
-            paired = [srv for name, srv in servers.items() if not name.startswith("minimal")]
-            for srv in paired:
-                srv.start()
-                if srv.procs > 1:
-                    await warm_up(srv)
-            log("paired updates: " + ", ".join(srv.name for srv in paired))
-            doc["results"]["updates_paired"] = await scenario_updates_paired(
-                paired, a.moves, a.seed
-            )
+            async with _served_at_once(servers, warm_all=False) as paired:
+                log("paired updates: " + ", ".join(srv.name for srv in paired))
+                doc["results"]["updates_paired"] = await scenario_updates_paired(
+                    paired, a.moves, a.seed
+                )
             _print(doc["results"]["updates_paired"])
-            for srv in paired:
-                srv.stop()
         if "drags" in a.only:
-            for name in servers:
-                servers[name] = _renewed(servers[name])
-            paired = [srv for name, srv in servers.items() if not name.startswith("minimal")]
-            for srv in paired:
-                srv.start()
-                await warm_up(srv)
-            log("drags: " + ", ".join(srv.name for srv in paired))
-            doc["results"]["drags"] = await scenario_drags(paired, a.drags)
+            async with _served_at_once(servers, warm_all=True) as paired:
+                log("drags: " + ", ".join(srv.name for srv in paired))
+                doc["results"]["drags"] = await scenario_drags(paired, a.drags)
             _print(doc["results"]["drags"])
-            for srv in paired:
-                srv.stop()
         # then one app at a time, each on a fresh server (a slow run of one app must not
         # weigh on another's numbers)
         for name, srv in list(servers.items()):
