@@ -587,3 +587,17 @@ def test_the_lambda_m_note_stands_on_the_side_with_room():
         note = fig.force_length_data(Muscle(), lambda_m=lam).layers["lambda_note"]
         assert "λ_M" in note["text"][0] and len(note["text"]) == 1
         assert note["align"][0] == side and note["x"][0] == lam
+
+
+def test_titles_show_the_settings_as_set():
+    """lambda_M's slider steps by 0.005 and chi_BM's by 1e-5: a title or note showed
+    lambda_M = 1.155 as 1.16 (three significant figures) before."""
+    mu = Muscle(chi_bm=0.00123, activation=0.875)
+    chain = Chain(mu, lambda_m=1.155, segments=5)
+    spectrum = fig.spectrum_data(chain)
+    assert spectrum.title.startswith("λ_M = 1.155, N = 5, χ_BM = 0.00123:")
+    fl = fig.with_lambda_m(fig.force_length_data(mu), 1.155)
+    assert "a = 0.875, χ_BM = 0.00123:" in fl.title
+    assert [t.strip() for t in fl.layers["lambda_note"]["text"]] == ["λ_M = 1.155"]
+    run = simulate(Chain(mu, lambda_m=1.155, segments=5, t_end=0.05))
+    assert fig.trajectory_data(run).title.startswith("λ_M = 1.155, χ_BM = 0.00123, N = 5")

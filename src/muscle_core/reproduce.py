@@ -183,7 +183,7 @@ def _panel_title(res: SimulationResult, *, by: str) -> str:
             ver.state, "unstable (slow growth)"
         )
     if by == "lambda":
-        return f"λ_M = {chain.lambda_m:.3g}: {state}"
+        return f"λ_M = {chain.lambda_m:g}: {state}"
     dips = _on_or_above_one(chain.muscle.dips())
     lam = chain.lambda_m
     if not dips:

@@ -23,6 +23,7 @@ from .spec import (
     notes,
     rects,
     register,
+    setting,
     vertical,
 )
 from .style import COLORS, FIGURE_HEIGHT, NOTE_SIZE, SEQUENCE
@@ -184,8 +185,8 @@ def force_length_data(
         ),
     )
     title = (
-        f"Force-length ({muscle.curves}), a = {fmt(muscle.activation)}, "
-        f"χ_BM = {fmt(muscle.chi_bm)}: critical χ_BM = {fmt(crit.chi)}"
+        f"Force-length ({muscle.curves}), a = {setting(muscle.activation)}, "
+        f"χ_BM = {setting(muscle.chi_bm)}: critical χ_BM = {fmt(crit.chi)}"
         + (f" at λ = {crit.stretch:.3f}" if crit.stretch is not None else "")
     )
     lo, hi = muscle.family.domain
@@ -236,10 +237,10 @@ def with_lambda_m(data: PlotData, lambda_m: float | None) -> PlotData:
     lo, hi = data.xlim
     y = top * (LAMBDA_LOW if lam < 1.0 else LAMBDA_TOP)
     if lam + LAMBDA_NOTE_SPAN * (hi - lo) <= hi:
-        note, align = notes([lam], [y], [f" λ_M = {lam:.3g}"]), "left"
+        note, align = notes([lam], [y], [f" λ_M = {setting(lam)}"]), "left"
     else:
         # two short lines: one would reach the unremovable dip's note in a narrow frame
-        note, align = notes([lam], [y], [f"λ_M = \n{lam:.3g} "]), "right"
+        note, align = notes([lam], [y], [f"λ_M = \n{setting(lam)} "]), "right"
     return data.with_layers(
         lambda_m=vertical(lam, 0.0, y, "stretch", "force"),
         lambda_note=_aligned(note, align),
@@ -313,7 +314,7 @@ def total_for_chis(muscle: Muscle, chis: Sequence[float]) -> PlotData:
     for k, mu in enumerate(muscles):
         sc = mu.static_curve()
         dipped = any(hi > 1.0 + 1e-9 for _lo, hi in mu.dips())
-        label = f"χ_BM = {fmt(mu.chi_bm)}: " + ("dip on λ ≥ 1" if dipped else "no dip on λ ≥ 1")
+        label = f"χ_BM = {setting(mu.chi_bm)}: " + ("dip on λ ≥ 1" if dipped else "no dip on λ ≥ 1")
         layers[f"chi{k}"] = {"stretch": sc.stretch, "force": sc.total}
         colour = SEQUENCE[k % len(SEQUENCE)]
         dash = "solid" if dipped else "dashed"

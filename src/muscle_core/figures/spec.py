@@ -381,7 +381,14 @@ def register(kind: str, spec: FigureSpec, names: Sequence[str]) -> FigureSpec:
 
 
 def fmt(x: float) -> str:
+    """A computed value in a title: three significant figures."""
     return f"{x:.3g}"
+
+
+def setting(x: float) -> str:
+    """A setting in a title, as the user set it: lambda_M's slider steps by 0.005, and
+    ``fmt`` showed 1.155 as 1.16 (shortest form, up to six significant figures)."""
+    return f"{x:g}"
 
 
 MakeSpec = Callable[[PlotData], FigureSpec]

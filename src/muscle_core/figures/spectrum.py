@@ -24,9 +24,9 @@ from .spec import (
     Rule,
     Scatter,
     Text,
-    fmt,
     notes,
     register,
+    setting,
 )
 from .style import COLORS, LEGEND_SIZE, NOTE_SIZE, SPECTRUM_FRAME
 
@@ -207,8 +207,8 @@ def spectrum_data(
         "unstable_note": notes([edge * 0.5], [edge * 0.97], ["unstable\nRe ω > 0"]),
     }
     title = (
-        f"λ_M = {chain.lambda_m:.3g}, N = {chain.segments}, "
-        f"χ_BM = {fmt(chain.muscle.chi_bm)}: " + rep.word
+        f"λ_M = {setting(chain.lambda_m)}, N = {chain.segments}, "
+        f"χ_BM = {setting(chain.muscle.chi_bm)}: " + rep.word
     ) + (
         f"\nmax Re ω: damped {_rate(rep.growth_rate_predicted)}, "
         f"undamped {_rate(rep.growth_rate_undamped)}"

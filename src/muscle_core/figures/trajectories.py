@@ -16,9 +16,9 @@ from .spec import (
     PlotData,
     PlotGrid,
     empty,
-    fmt,
     nan_joined,
     register,
+    setting,
     vertical,
 )
 from .style import COLORS, FIGURE_HEIGHT, VIRIDIS_BINS
@@ -112,7 +112,7 @@ def trajectory_data(result: SimulationResult, time: float | None = None) -> Plot
     pad = max(0.05 * (yhi - ylo), 1e-4)
     shown = "" if drawn.size == n else f"; {drawn.size} of {n} lines, band: all"
     title = (
-        f"λ_M = {chain.lambda_m:.3g}, χ_BM = {fmt(chain.muscle.chi_bm)}, "
+        f"λ_M = {setting(chain.lambda_m)}, χ_BM = {setting(chain.muscle.chi_bm)}, "
         f"N = {chain.segments} (colour: initial stretch{shown})"
     )
     t_end = float(t[-1]) if t.size else 1.0
