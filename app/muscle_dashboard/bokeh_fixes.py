@@ -1,4 +1,4 @@
-"""Contained fixes for four costs that Bokeh 3.9 pays for every model of a page.
+"""Contained fixes for five costs that Bokeh 3.9 pays for every model of a page.
 
 A dashboard page is some 220 Bokeh models. Bokeh recomputes, for each of them, facts
 that depend only on the model's class, and reads every property to serialise or walk
@@ -11,8 +11,9 @@ the few that are set:
    have an unstable default. The full read has one other effect: a required property
    never set raises ``UnsetValueError`` (bokeh/bokeh#12565). This version reads the
    properties it keeps, and those without a default (so that the error is the same).
-   Unstable defaults are filled in by ``HasProps.__init__`` (bokeh/bokeh#11959), so the
-   properties it does not read have no side effect to keep.
+   Unstable defaults are filled in by ``HasProps.__init__`` (bokeh/bokeh#11959; with 5,
+   a plain container at its first read, which made unmodified is weeded out anyway), so
+   the properties it does not read have no side effect to keep.
 2. **Unstable defaults at construction** (:func:`has_unstable_default`).
    ``HasProps.__init__`` asks every property of the new model whether its default is
    unstable, which walks the property's type parameters (and theirs) each time; the
@@ -34,6 +35,18 @@ the few that are set:
    Bokeh); kept per class, with Model imported once: the same models, visited in the
    same order. One ``recompute()`` of a page of
    642 models (every tab built): 41 ms in Bokeh, 9 ms with it.
+5. **Container defaults filled in at construction** (:func:`init`). ``HasProps.__init__``
+   reads every property that has an unstable default (a theme lookup, a copy, a
+   validation and a wrapper that tracks mutations, each), so that a default made per
+   instance exists from the start. Most of them are plain empty containers (``tags``,
+   ``css_classes``, ``stylesheets``, ``js_property_callbacks``, ... of every model),
+   which Bokeh makes, wraps and registers the same way when they are first read
+   (``PropertyDescriptor._get_default``); serialised unread or read, a wrapped container
+   left as it was is weeded out alike (see 1), and the walk (4) finds no model in one.
+   This version fills in at construction only the others: defaults made by a function
+   (a model, a new object), class defaults that hold a model, and those Bokeh does not
+   wrap (a ``Seq``'s list, which is sent). Served, 16 interleaved pages against the
+   first four (benchmarks/classroom.py --only pages, a slow hour): 0.292 -> 0.202 s.
 
 Measured in-process for the first three (benchmarks/classroom_profile.py, medians of 15
 pages, two runs): a
@@ -59,8 +72,12 @@ from typing import Any
 import bokeh
 import bokeh.model.util as model_util
 from bokeh.core.has_props import HasProps
-from bokeh.core.property.descriptors import PropertyDescriptor
-from bokeh.core.property.singletons import Undefined
+from bokeh.core.property.descriptors import (
+    AliasPropertyDescriptor,
+    PropertyDescriptor,
+    UnsetValueError,
+)
+from bokeh.core.property.singletons import Intrinsic, Undefined
 from bokeh.core.property.wrappers import PropertyValueContainer
 from bokeh.model import Model
 from bokeh.util.dataclasses import entries, is_dataclass
@@ -69,6 +86,7 @@ __all__ = [
     "CHECKED",
     "ORIGINAL",
     "has_unstable_default",
+    "init",
     "install",
     "installed",
     "overridden_defaults",
@@ -84,6 +102,7 @@ log = logging.getLogger("muscle_dashboard")
 CHECKED = ("3.9.2",)
 #: Bokeh's own methods, by the name this module replaces (the tests' reference)
 ORIGINAL: dict[str, Any] = {
+    "__init__": HasProps.__init__,
     "query_properties_with_values": HasProps.query_properties_with_values,
     "has_unstable_default": PropertyDescriptor.has_unstable_default,
     "_overridden_defaults": HasProps.__dict__["_overridden_defaults"].__func__,
@@ -97,6 +116,8 @@ _OVERRIDDEN: dict[type, Mapping[str, Any]] = {}
 _UNSTABLE: dict[tuple[PropertyDescriptor[Any], type], bool] = {}
 _UNDEFINED: dict[type, frozenset[str]] = {}
 _READ_DEFAULTS: dict[type, frozenset[str]] = {}
+_FILLED_AT_INIT: dict[type, tuple[str, ...]] = {}
+_PLAIN_CONTAINERS = frozenset({list, dict, set})
 _THEMED_VALUES = HasProps.themed_values
 _SCALARS = frozenset({int, float, str})
 _warned: list[bool] = []
@@ -163,7 +184,13 @@ def query_properties_with_values(
             else:
                 descriptor.get_value(self)
             continue
-        value = descriptor.get_value(self)
+        try:
+            value = descriptor.get_value(self)
+        except UnsetValueError:  # a required property filled in with nothing: as Bokeh
+            if include_undefined:
+                result[key] = Undefined
+                continue
+            raise
         if (
             key not in themed
             and isinstance(value, PropertyValueContainer)
@@ -255,13 +282,59 @@ def visit_immediate_value_references(value: Any, visitor: Callable[[Any], None])
         visit(getattr(value, attr) if child is Undefined else child, visitor)
 
 
+def filled_at_init(cls: type[HasProps]) -> tuple[str, ...]:
+    """The properties of ``cls`` whose unstable default :func:`init` fills in, in
+    Bokeh's order: all of Bokeh's but those whose default is a plain container (list,
+    dict, set) without a model in it, which Bokeh wraps to track its mutations."""
+    names = _FILLED_AT_INIT.get(cls)
+    if names is None:
+        overridden = ORIGINAL["_overridden_defaults"](cls)
+        found = []
+        for name in cls.properties(_with_props=True):
+            descriptor = cls.lookup(name)
+            if isinstance(descriptor, AliasPropertyDescriptor):
+                continue  # Bokeh's fill-in through an alias fills its property, listed too
+            # the class stands in for an instance: Bokeh's answer reads class attributes
+            if not ORIGINAL["has_unstable_default"](descriptor, cls):
+                continue
+            default = overridden.get(name, descriptor.property._default)
+            if type(default) in _PLAIN_CONTAINERS:
+                hits: list[Any] = []
+                visit_value_and_its_immediate_references(default, hits.append)
+                made = descriptor.property.themed_default(cls, name, None)
+                if not hits and isinstance(made, PropertyValueContainer):
+                    # made when first read, as Bokeh makes it; serialised unmodified, it
+                    # is weeded out (a Seq's plain list is not: filled in, and sent)
+                    continue
+            found.append(name)
+        names = _FILLED_AT_INIT[cls] = tuple(found)
+    return names
+
+
+def init(self: HasProps, **properties: Any) -> None:
+    """Bokeh's ``HasProps.__init__``, filling in only the defaults of
+    :func:`filled_at_init` (the others are filled in when first read)."""
+    super(HasProps, self).__init__()
+    self._property_values = {}
+    self._unstable_default_values = {}
+    self._unstable_themed_values = {}
+    for name, value in properties.items():
+        if value is Undefined or value is Intrinsic:
+            continue
+        setattr(self, name, value)
+    for name in filled_at_init(type(self)):
+        if name not in properties:
+            self.lookup(name)._get(self)  # fills in ``_unstable_*_values``
+    self._initialized = True
+
+
 def installed() -> bool:
     """Whether Bokeh uses this module's versions."""
     return HasProps.query_properties_with_values is query_properties_with_values
 
 
 def install() -> bool:
-    """Put the four in place for every Bokeh model of this process, if this Bokeh is one
+    """Put the five in place for every Bokeh model of this process, if this Bokeh is one
     they were checked on. Returns whether they are in use."""
     if installed():
         return True
@@ -282,6 +355,7 @@ def install() -> bool:
     HasProps._overridden_defaults = classmethod(overridden_defaults)  # type: ignore[assignment]
     PropertyDescriptor.has_unstable_default = has_unstable_default  # type: ignore[method-assign]
     HasProps.query_properties_with_values = query_properties_with_values  # type: ignore[method-assign]
+    HasProps.__init__ = init  # type: ignore[method-assign]
     # looked up as a global by collect_filtered_models and its helper, in that module
     model_util.visit_immediate_value_references = visit_immediate_value_references
     model_util.visit_value_and_its_immediate_references = visit_value_and_its_immediate_references
@@ -293,6 +367,7 @@ def uninstall() -> None:
     HasProps._overridden_defaults = classmethod(ORIGINAL["_overridden_defaults"])  # type: ignore[assignment]
     PropertyDescriptor.has_unstable_default = ORIGINAL["has_unstable_default"]  # type: ignore[method-assign]
     HasProps.query_properties_with_values = ORIGINAL["query_properties_with_values"]  # type: ignore[method-assign]
+    HasProps.__init__ = ORIGINAL["__init__"]  # type: ignore[method-assign]
     model_util.visit_immediate_value_references = ORIGINAL["visit_immediate_value_references"]
     model_util.visit_value_and_its_immediate_references = ORIGINAL[
         "visit_value_and_its_immediate_references"

@@ -252,6 +252,82 @@ def test_the_value_walk_visits_what_bokehs_visits_in_every_kind_of_value(bokeh_o
     assert _visits(bf.visit_value_and_its_immediate_references, value) == theirs
 
 
+def _built(cls, init):
+    """A default instance of ``cls`` made by ``init`` (Bokeh's or the fix's), or None."""
+    was = HasProps.__init__
+    HasProps.__init__ = init
+    try:
+        return cls()
+    except Exception:  # a model that needs arguments (the page test covers many)
+        return None
+    finally:
+        HasProps.__init__ = was
+
+
+def _comparable(value):
+    """A property value with every model in it replaced by its class (ids differ)."""
+    if isinstance(value, Model):
+        return ("model", type(value).__qualified_model__)
+    if isinstance(value, dict):
+        return {k: _comparable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_comparable(v) for v in value]
+    return value
+
+
+def test_every_model_class_built_by_the_fix_is_bokehs_model():
+    """Fix 5: a default instance of every registered class serialises as Bokeh's does,
+    unread and after every property is read, and then holds the same defaults."""
+
+    def serialized(model):  # as sent (a required property never set: Undefined)
+        return {
+            k: _comparable(v)
+            for k, v in bf.query_properties_with_values(
+                model, lambda d: d.serialized, include_defaults=False, include_undefined=True
+            ).items()
+        }
+
+    built = lazy = 0
+    for cls in _model_classes():
+        theirs, ours = _built(cls, bf.ORIGINAL["__init__"]), _built(cls, bf.init)
+        if theirs is None:
+            continue
+        built += 1
+        assert set(ours._unstable_default_values) <= set(theirs._unstable_default_values)
+        lazy += len(theirs._unstable_default_values) - len(ours._unstable_default_values)
+        sent = serialized(theirs)
+        assert serialized(ours) == sent, cls
+        bokehs = bf.ORIGINAL["query_properties_with_values"](
+            theirs, lambda d: d.serialized, include_defaults=False, include_undefined=True
+        )
+        assert {k: _comparable(v) for k, v in bokehs.items()} == sent, cls
+        for name in cls.properties(_with_props=True):
+            for model in (theirs, ours):
+                try:
+                    getattr(model, name)
+                except Exception:  # a required property never set, or a deprecated alias
+                    pass
+        assert ours._unstable_default_values.keys() == theirs._unstable_default_values.keys()
+        assert {k: _comparable(v) for k, v in ours._unstable_default_values.items()} == {
+            k: _comparable(v) for k, v in theirs._unstable_default_values.items()
+        }, cls
+        assert serialized(ours) == serialized(theirs) == sent, cls
+    assert built > 250 and lazy > 2000
+
+
+def test_a_default_filled_in_when_first_read_tracks_its_changes():
+    from bokeh.models import Div
+
+    for init in (bf.ORIGINAL["__init__"], bf.init):
+        div = _built(Div, init)
+        seen = []
+        div.on_change("css_classes", lambda attr, old, new, seen=seen: seen.append(list(new)))
+        div.css_classes.append("x")
+        sent = bf.query_properties_with_values(div, lambda d: d.serialized, include_defaults=False)
+        assert seen == [["x"]] and sent["css_classes"] == ["x"], init
+        assert div.css_classes is div.css_classes  # one list, kept
+
+
 def test_overridden_defaults_cannot_be_changed_through_the_cache():
     with pytest.raises(TypeError):
         bf.overridden_defaults(Plot)["outline_line_color"] = "red"  # type: ignore[index]
