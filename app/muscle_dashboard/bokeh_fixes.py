@@ -45,8 +45,11 @@ the few that are set:
    left as it was is weeded out alike (see 1), and the walk (4) finds no model in one.
    This version fills in at construction only the others: defaults made by a function
    (a model, a new object), class defaults that hold a model, and those Bokeh does not
-   wrap (a ``Seq``'s list, which is sent). Served, 16 interleaved pages against the
-   first four (benchmarks/classroom.py --only pages, a slow hour): 0.292 -> 0.202 s.
+   wrap (a ``Seq``'s list, which is sent); a first read's fill-in is atomic
+   (:func:`get_default`), since a read can now write. One difference remains: a class
+   default changed after a model is built (nothing in Bokeh or Panel does) reaches a
+   model not read before. Served, 16 interleaved pages against the first four
+   (benchmarks/classroom.py --only pages, a slow hour): 0.292 -> 0.202 s.
 
 Measured in-process for the first three (benchmarks/classroom_profile.py, medians of 15
 pages, two runs): a
@@ -85,6 +88,7 @@ from bokeh.util.dataclasses import entries, is_dataclass
 __all__ = [
     "CHECKED",
     "ORIGINAL",
+    "get_default",
     "has_unstable_default",
     "init",
     "install",
@@ -103,6 +107,7 @@ CHECKED = ("3.9.2",)
 #: Bokeh's own methods, by the name this module replaces (the tests' reference)
 ORIGINAL: dict[str, Any] = {
     "__init__": HasProps.__init__,
+    "_get_default": PropertyDescriptor._get_default,
     "query_properties_with_values": HasProps.query_properties_with_values,
     "has_unstable_default": PropertyDescriptor.has_unstable_default,
     "_overridden_defaults": HasProps.__dict__["_overridden_defaults"].__func__,
@@ -311,6 +316,32 @@ def filled_at_init(cls: type[HasProps]) -> tuple[str, ...]:
     return names
 
 
+def get_default(self: PropertyDescriptor[Any], obj: HasProps) -> Any:
+    """Bokeh's ``PropertyDescriptor._get_default``, with the fill-in of an unstable
+    default made atomic (``dict.setdefault``): with :func:`init` a model's first read of
+    a container writes it, and two threads reading it at once kept two containers (a
+    change made through the one not kept was lost). Bokeh fills them in at
+    construction, before any other thread sees the model."""
+    name = self.name
+    if name in obj._property_values:
+        # this shouldn't happen because we should have checked before _get_default()
+        raise RuntimeError(
+            "Bokeh internal error, does not handle the case of self.name already in "
+            "_property_values"
+        )
+    themed_values = obj.themed_values()
+    is_themed = themed_values is not None and name in themed_values
+    unstable_dict = obj._unstable_themed_values if is_themed else obj._unstable_default_values
+    if name in unstable_dict:
+        return unstable_dict[name]
+    default = self.instance_default(obj)
+    if self.has_unstable_default(obj):
+        if isinstance(default, PropertyValueContainer):
+            default._register_owner(obj, self)
+        default = unstable_dict.setdefault(name, default)  # another thread's may be first
+    return default
+
+
 def init(self: HasProps, **properties: Any) -> None:
     """Bokeh's ``HasProps.__init__``, filling in only the defaults of
     :func:`filled_at_init` (the others are filled in when first read)."""
@@ -356,6 +387,7 @@ def install() -> bool:
     PropertyDescriptor.has_unstable_default = has_unstable_default  # type: ignore[method-assign]
     HasProps.query_properties_with_values = query_properties_with_values  # type: ignore[method-assign]
     HasProps.__init__ = init  # type: ignore[method-assign]
+    PropertyDescriptor._get_default = get_default  # type: ignore[method-assign]
     # looked up as a global by collect_filtered_models and its helper, in that module
     model_util.visit_immediate_value_references = visit_immediate_value_references
     model_util.visit_value_and_its_immediate_references = visit_value_and_its_immediate_references
@@ -368,6 +400,7 @@ def uninstall() -> None:
     PropertyDescriptor.has_unstable_default = ORIGINAL["has_unstable_default"]  # type: ignore[method-assign]
     HasProps.query_properties_with_values = ORIGINAL["query_properties_with_values"]  # type: ignore[method-assign]
     HasProps.__init__ = ORIGINAL["__init__"]  # type: ignore[method-assign]
+    PropertyDescriptor._get_default = ORIGINAL["_get_default"]  # type: ignore[method-assign]
     model_util.visit_immediate_value_references = ORIGINAL["visit_immediate_value_references"]
     model_util.visit_value_and_its_immediate_references = ORIGINAL[
         "visit_value_and_its_immediate_references"

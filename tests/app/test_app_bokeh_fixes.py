@@ -293,14 +293,34 @@ def test_every_model_class_built_by_the_fix_is_bokehs_model():
         if theirs is None:
             continue
         built += 1
+        # fresh instances: the walk (fix 4) finds the models Bokeh's walk finds
+        walks = []
+        for fn, model in (
+            (bf.ORIGINAL["visit_immediate_value_references"], theirs),
+            (bf.visit_immediate_value_references, ours),
+        ):
+            try:
+                found: list = []
+                fn(model, found.append)
+                walks.append([type(m).__qualified_model__ for m in found])
+            except UnsetValueError as exc:
+                walks.append(str(exc).split("(")[0])
+        assert walks[0] == walks[1], cls
         assert set(ours._unstable_default_values) <= set(theirs._unstable_default_values)
         lazy += len(theirs._unstable_default_values) - len(ours._unstable_default_values)
         sent = serialized(theirs)
         assert serialized(ours) == sent, cls
-        bokehs = bf.ORIGINAL["query_properties_with_values"](
-            theirs, lambda d: d.serialized, include_defaults=False, include_undefined=True
-        )
-        assert {k: _comparable(v) for k, v in bokehs.items()} == sent, cls
+
+        def bokehs(model):
+            return {
+                k: _comparable(v)
+                for k, v in bf.ORIGINAL["query_properties_with_values"](
+                    model, lambda d: d.serialized, include_defaults=False, include_undefined=True
+                ).items()
+            }
+
+        assert bokehs(theirs) == sent, cls
+        assert bokehs(_built(cls, bf.init)) == sent, cls  # Bokeh's query fills in as it reads
         for name in cls.properties(_with_props=True):
             for model in (theirs, ours):
                 try:
@@ -312,6 +332,10 @@ def test_every_model_class_built_by_the_fix_is_bokehs_model():
             k: _comparable(v) for k, v in theirs._unstable_default_values.items()
         }, cls
         assert serialized(ours) == serialized(theirs) == sent, cls
+        other = _built(cls, bf.init)
+        for name, value in ours._unstable_default_values.items():
+            if isinstance(value, list | dict | set):  # each instance has its own
+                assert getattr(other, name) is not value, (cls, name)
     assert built > 250 and lazy > 2000
 
 
@@ -320,12 +344,51 @@ def test_a_default_filled_in_when_first_read_tracks_its_changes():
 
     for init in (bf.ORIGINAL["__init__"], bf.init):
         div = _built(Div, init)
+        # Bokeh's made at construction, the fix's at the first read
+        assert ("css_classes" in div._unstable_default_values) is (init is not bf.init)
         seen = []
         div.on_change("css_classes", lambda attr, old, new, seen=seen: seen.append(list(new)))
         div.css_classes.append("x")
         sent = bf.query_properties_with_values(div, lambda d: d.serialized, include_defaults=False)
         assert seen == [["x"]] and sent["css_classes"] == ["x"], init
         assert div.css_classes is div.css_classes  # one list, kept
+
+
+def test_two_threads_reading_a_default_first_share_one_container(monkeypatch):
+    """With the fix, a first read writes the default: two threads that make it at once
+    keep one container (Bokeh's own fill-in kept the second, and a change made through
+    the first was lost)."""
+    import threading
+
+    from bokeh.core.property.descriptors import PropertyDescriptor
+    from bokeh.models import Div
+
+    descriptor = Div.lookup("css_classes")
+    made = descriptor.instance_default
+    barrier = threading.Barrier(2)
+
+    def slow_default(obj):  # both threads have made their default before either stores
+        value = made(obj)
+        barrier.wait(timeout=5)
+        return value
+
+    monkeypatch.setattr(descriptor, "instance_default", slow_default)
+    for get_default, shared in ((bf.ORIGINAL["_get_default"], False), (bf.get_default, True)):
+        monkeypatch.setattr(PropertyDescriptor, "_get_default", get_default)
+        div = _built(Div, bf.init)
+        got: list = []
+        threads = [
+            threading.Thread(target=lambda got=got, div=div: got.append(div.css_classes))
+            for _ in "ab"
+        ]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join(timeout=10)
+        assert len(got) == 2 and (got[0] is got[1]) is shared
+        for value in got:
+            value.append("x")  # through either: the model changes
+        assert div.css_classes == (["x", "x"] if shared else ["x"])
 
 
 def test_overridden_defaults_cannot_be_changed_through_the_cache():
