@@ -601,3 +601,6 @@ def test_titles_show_the_settings_as_set():
     assert [t.strip() for t in fl.layers["lambda_note"]["text"]] == ["λ_M = 1.155"]
     run = simulate(Chain(mu, lambda_m=1.155, segments=5, t_end=0.05))
     assert fig.trajectory_data(run).title.startswith("λ_M = 1.155, χ_BM = 0.00123, N = 5")
+    # a value typed with more figures stays whole; float noise does not show
+    typed = fig.spectrum_data(Chain(Muscle(chi_bm=0.1 + 0.2), lambda_m=1.1234567, segments=5))
+    assert typed.title.startswith("λ_M = 1.1234567, N = 5, χ_BM = 0.3:")

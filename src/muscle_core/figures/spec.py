@@ -387,8 +387,9 @@ def fmt(x: float) -> str:
 
 def setting(x: float) -> str:
     """A setting in a title, as the user set it: lambda_M's slider steps by 0.005, and
-    ``fmt`` showed 1.155 as 1.16 (shortest form, up to six significant figures)."""
-    return f"{x:g}"
+    ``fmt`` showed 1.155 as 1.16. Up to ten significant figures: a typed 1.1234567
+    stays whole (``:g`` made it 1.12346) and float noise (0.1 + 0.2) does not show."""
+    return f"{x:.10g}"
 
 
 MakeSpec = Callable[[PlotData], FigureSpec]
