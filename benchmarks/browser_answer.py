@@ -12,7 +12,8 @@ synchronous script time only, not the browser's own style, layout and raster wor
 * ``RendererView.paint``: each renderer's share of it.
 
 The input is typed into a control (``--control``: lambda_m or chi_bm at N = 17, 12
-values that cross the dip's edge), or with ``--drag`` its slider is dragged there in
+values that cross the dip's edge; segments: 1000 and back to 17, three times, answers
+slow enough to show the busy indicator), or with ``--drag`` its slider is dragged there in
 0.3 s (each item then counts every answer of the drags), and waited for as browser.py
 waits. Prints the
 medians per item, costliest first; writes benchmarks/results/<out>.json. These wrap
@@ -76,7 +77,12 @@ HOOK = r"""() => {
 VALUES = {
     "lambda_m": (1.2, 1.1, 1.25, 1.05, 1.3, 1.15) * 2,
     "chi_bm": (0.0005, 0.001, 0.0002, 0.0007, 0.0003, 0.0012) * 2,
+    # a split run at N = 1000 and back: answers slow enough for the busy indicator
+    "segments": (1000, 17) * 3,
 }
+#: the controls whose value the plots show (browser.py's _near); for the others the
+#: status panel's change ends an input
+SHOWN = ("lambda_m", "chi_bm")
 
 
 async def run(target: bench.Target, control: str, quiet: float, drag: bool) -> dict[str, Any]:
@@ -106,7 +112,7 @@ async def run(target: bench.Target, control: str, quiet: float, drag: bool) -> d
                     act,
                     kind="pointerup" if drag else "enter",
                     quiet_ms=quiet,
-                    condition=bench._near(control, value),
+                    condition=bench._near(control, value) if control in SHOWN else None,
                 )
                 for what, ms in await page.js("() => window.__answer"):
                     per.setdefault(what, []).append(ms)

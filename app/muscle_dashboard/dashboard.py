@@ -28,7 +28,6 @@ from functools import partial
 from typing import Any
 
 import panel as pn
-from bokeh.models import Div
 from panel.io.state import set_curdoc
 from tornado.ioloop import IOLoop
 
@@ -55,6 +54,7 @@ from .views import (
     NOT_COMPUTED,
     RUN_FAILED,
     RUN_STOPPED,
+    BusyIndicator,
     ChainView,
     FigureView,
     MapView,
@@ -204,12 +204,7 @@ class Dashboard:
         )
         # this session's own busy indicator (Panel's template indicator follows
         # panel.state.busy, which is server-wide: any session's callback spins every user's)
-        self.spinner = Div(
-            text="⏳ Computing…",
-            visible=False,
-            css_classes=["busy", "loader"],
-            styles={"font-size": "1.2em", "color": "#b26a00", "font-weight": "600"},
-        )
+        self.spinner = BusyIndicator()
         # the Panel panes that hold the views (set by the layout), for the loading overlay
         self.panes: list[Any] = []
         self.map_pane: Any = None

@@ -247,7 +247,7 @@ def live(dash: Dashboard, *, figures: bool = True) -> tuple[Column, Column, Any]
     )
     tab = Column(
         present,
-        Row(dash.messages.models(), dash.spinner, sizing_mode="stretch_width"),
+        Row(dash.messages.models(), dash.spinner.models(), sizing_mode="stretch_width"),
         stage,
         explanations,
         sizing_mode="stretch_width",

@@ -57,7 +57,7 @@ from .protocol_runs import (
     titin_map,
 )
 from .runner import MUSCLE_FIELDS, STOPPED
-from .views import NOT_COMPUTED, RUN_STOPPED, FigureView, Messages, explain
+from .views import NOT_COMPUTED, RUN_STOPPED, BusyIndicator, FigureView, Messages, explain
 
 if TYPE_CHECKING:
     from .dashboard import Dashboard
@@ -292,10 +292,7 @@ class ProtocolsView:
             sizing_mode="stretch_width",
             styles={"font-size": "1.05em"},
         )
-        self.busy = Div(
-            text="⏳ Computing…", visible=False, css_classes=["busy", "protocol-busy"],
-            styles={"font-size": "1.2em", "color": "#b26a00", "font-weight": "600"},
-        )  # fmt: skip
+        self.busy = BusyIndicator(css_class="protocol-busy")
         self._root: Any = None
         self._pane: Any = None
         self._stale = False
@@ -404,7 +401,7 @@ class ProtocolsView:
             controls = Column(
                 Div(text="<b>Protocol and chain</b>", css_classes=["protocol-title"]),
                 *(m for c in self.controls for m in c.models()),
-                self.busy,
+                self.busy.models(),
                 explain(text.PROTOCOLS),
                 width=360,
             )

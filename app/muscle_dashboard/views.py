@@ -27,6 +27,7 @@ from .live import COLORBAR_BORDER, LiveFigure
 from .player import FramePlayer
 
 __all__ = [
+    "BusyIndicator",
     "ChainView",
     "FigureView",
     "MapView",
@@ -219,6 +220,42 @@ class StatusView:
     def show(self, html_text: str) -> None:
         self._html = html_text
         self.div.text = html.escape(self._compose())
+
+    def models(self) -> PanelHTML:
+        return self.div
+
+
+class BusyIndicator:
+    """A session's "Computing…" line, shown while an answer is slow.
+
+    Panel's ``HTML`` model, its text set or emptied, not a Div's ``visible``: BokehJS lays
+    out the whole page again and repaints every plot when a Div is shown or hidden
+    (``LayoutDOMView`` -> ``invalidate_layout`` from the root): 101 ms of the page's
+    script a toggle in ``benchmarks/browser_answer.py --control segments``, more than
+    the rest of the answer; Panel's model sets its content's ``innerHTML`` only (see
+    :class:`StatusView`)."""
+
+    def __init__(self, text: str = "⏳ Computing…", css_class: str = "busy"):
+        self._text = html.escape(f'<span class="{css_class}">{html.escape(text)}</span>')
+        self.div = PanelHTML(
+            text="",
+            css_classes=["busy-indicator", css_class],
+            styles={"font-size": "1.2em", "color": "#b26a00", "font-weight": "600"},
+            # no vertical margin: empty, it takes no room above the stage (a Widget's 5 px
+            # above and below moved the stage down 10 px)
+            margin=(0, 5, 0, 5),
+            run_scripts=False,
+        )
+
+    @property
+    def visible(self) -> bool:
+        return bool(self.div.text)
+
+    @visible.setter
+    def visible(self, on: bool) -> None:
+        text = self._text if on else ""
+        if self.div.text != text:  # Bokeh sends a change even when the value is the same
+            self.div.text = text
 
     def models(self) -> PanelHTML:
         return self.div

@@ -126,6 +126,41 @@ def test_the_busy_indicator_is_a_timer_shown_only_for_a_slow_answer(document):
     assert not dash.spinner.visible
 
 
+def test_the_busy_indicator_shows_by_its_text_not_by_visible(document):
+    """A Div shown or hidden makes BokehJS lay out the page again and repaint every plot:
+    62 ms of the page's script per toggle against 0.6 ms for a text change
+    (benchmarks/browser_answer.py with the delay forced to 1 ms). No model's ``visible``
+    changes on the way; the indicator's text does, in the document."""
+    import panel as pn
+    from bokeh.document.events import ModelChangedEvent
+    from muscle_dashboard.dashboard import Dashboard
+
+    pool = ManualExecutor()
+    dash = Dashboard(executor=pool)
+    document.add_root(pn.Column(*dash.sidebar(), *dash.main()).get_root(document))
+    dash.echo_with_answer = True  # as served
+    assert dash.spinner.models().document is document
+    timers = []
+
+    class Loop:
+        def call_later(self, delay, callback):
+            timers.append((delay, callback))
+
+    dash._loop = Loop()
+    changes = []
+    document.on_change(
+        lambda e: changes.append((e.model, e.attr)) if isinstance(e, ModelChangedEvent) else None
+    )
+    dash.controls.lambda_m.slider.value = 1.3
+    timers[0][1]()
+    shown = [c for c in changes if c[1] == "text" and "busy" in c[0].css_classes]
+    pool.finish(0)
+    hidden = [c for c in changes if c[1] == "text" and "busy" in c[0].css_classes]
+    assert len(shown) == 1 and len(hidden) == 2
+    assert [c for c in changes if c[1] == "visible"] == []
+    assert not dash.spinner.visible
+
+
 def test_an_answer_from_a_worker_thread_goes_to_the_loop_before_the_document():
     from muscle_dashboard.dashboard import Dashboard
 
