@@ -233,7 +233,7 @@ class BusyIndicator:
     (``LayoutDOMView`` -> ``invalidate_layout`` from the root): 101 ms of the page's
     script a toggle in ``benchmarks/browser_answer.py --control segments``, more than
     the rest of the answer; Panel's model sets its content's ``innerHTML`` only (see
-    :class:`StatusView`)."""
+    :class:`StatusView`; docs/upstream-bokehjs-visible-relayout.md)."""
 
     def __init__(self, text: str = "⏳ Computing…", css_class: str = "busy"):
         self._text = html.escape(f'<span class="{css_class}">{html.escape(text)}</span>')
