@@ -239,7 +239,8 @@ class BusyIndicator:
         self._text = html.escape(f'<span class="{css_class}">{html.escape(text)}</span>')
         self.div = PanelHTML(
             text="",
-            css_classes=["busy-indicator", css_class],
+            # "loader": the class by which benchmarks/load/harness.py knows an indicator
+            css_classes=["busy-indicator", "loader", css_class],
             styles={"font-size": "1.2em", "color": "#b26a00", "font-weight": "600"},
             # no vertical margin: empty, it takes no room above the stage (a Widget's 5 px
             # above and below moved the stage down 10 px)

@@ -370,10 +370,10 @@ _COSMETIC_ATTRS = {"css_classes", "stylesheets", "tags", "styles", "loading", "v
 # alert when a setting cannot be computed. Documents without them are answered by
 # the generic rule (last content patch of the burst); see BokehSession.set_and_wait.
 ANSWER_CSS = ("status-panel", "messages")
-# Busy indicators are Panel LoadingSpinners (css class "loader"): the dashboard's own,
-# per session, shown (``visible``) while that session computes; and, in documents that
-# have one, Panel's template indicator, which spins (css class "spin") whenever
-# panel.state.busy is set, i.e. while any session of the server is busy.
+# Busy indicators have css class "loader": the dashboard's own, per session, shown while
+# that session computes (its text set, emptied when idle; ``visible`` before 021aff4);
+# and, in documents that have one, Panel's template indicator, which spins (css class
+# "spin") whenever panel.state.busy is set, i.e. while any session of the server is busy.
 BUSY_CSS = ("loader",)
 
 
@@ -607,10 +607,11 @@ class BokehSession:
                 if not fut.done():
                     fut.set_exception(ProtocolFailure("connection closed"))
 
-    @staticmethod
-    def is_content(event: dict[str, Any]) -> bool:
+    def is_content(self, event: dict[str, Any]) -> bool:
         kind = event.get("kind")
         if kind == "ModelChanged":
+            if (event.get("model") or {}).get("id") in self.busy_ids:
+                return False  # a busy indicator shown or hidden, whatever the attribute
             return event.get("attr") not in _COSMETIC_ATTRS
         return kind in ("ColumnDataChanged", "ColumnsStreamed", "ColumnsPatched", "RootAdded")
 
@@ -713,12 +714,15 @@ class BokehSession:
     def busy_state(self, event: dict[str, Any]) -> bool | None:
         """True/False when the event shows a busy indicator working/idle, else None.
 
-        The dashboard's spinner is shown and hidden (``visible``); Panel's template
-        indicator spins and stops (``css_classes``). Both have css class ``loader``.
+        The dashboard's indicator is shown and hidden by its ``text`` (``visible``
+        before); Panel's template indicator spins and stops (``css_classes``). Both have
+        css class ``loader``.
         """
         if event.get("kind") != "ModelChanged":
             return None
-        if event.get("attr") == "visible" and (event.get("model") or {}).get("id") in self.busy_ids:
+        if event.get("attr") in ("text", "visible") and (
+            (event.get("model") or {}).get("id") in self.busy_ids
+        ):
             return bool(event.get("new"))
         if event.get("attr") != "css_classes":
             return None
