@@ -174,6 +174,8 @@ def _run_summary(res: SimulationResult) -> dict[str, Any]:
 
 
 def _panel_title(res: SimulationResult, *, by: str) -> str:
+    from .figures.spec import setting  # the figures' own form of a setting
+
     chain = res.chain
     ver = verdict(res)
     if ver.split:
@@ -183,7 +185,7 @@ def _panel_title(res: SimulationResult, *, by: str) -> str:
             ver.state, "unstable (slow growth)"
         )
     if by == "lambda":
-        return f"λ_M = {chain.lambda_m:g}: {state}"
+        return f"λ_M = {setting(chain.lambda_m)}: {state}"
     dips = _on_or_above_one(chain.muscle.dips())
     lam = chain.lambda_m
     if not dips:
@@ -192,7 +194,7 @@ def _panel_title(res: SimulationResult, *, by: str) -> str:
         where = f"λ_M in dip {dips[0][0]:.3f}\u2013{dips[0][1]:.3f}"
     else:
         where = f"dip {dips[0][0]:.3f}\u2013{dips[0][1]:.3f}, λ_M outside"
-    return f"χ_BM = {chain.muscle.chi_bm:g}: {state}\n({where})"
+    return f"χ_BM = {setting(chain.muscle.chi_bm)}: {state}\n({where})"
 
 
 def _spectrum_summary(chain: Chain) -> dict[str, Any]:
@@ -230,6 +232,7 @@ def reproduce(out_dir: str | Path, *, progress: bool = True) -> dict[str, Any]:
     os.environ.setdefault("MPLBACKEND", "Agg")
     from . import figures as fig
     from .figures import mpl
+    from .figures.spec import setting
 
     hill = Muscle()  # the paper's muscle, Hill model only
     stabilised = hill.with_(chi_bm=STABILISED_CHI)
@@ -316,7 +319,7 @@ def reproduce(out_dir: str | Path, *, progress: bool = True) -> dict[str, Any]:
     def fig7() -> None:
         lam = FIG7_LAMBDA
         results = {_panel_title(run(c, lam), by="chi"): run(c, lam) for c in FIG7_CHIS}
-        title = f"Fig. 7: λ_M = {lam:g}, several χ_BM"
+        title = f"Fig. 7: λ_M = {setting(lam)}, several χ_BM"
         save(fig.stretch_panels(results), "fig7.png", title)
         rows = []
         for c in FIG7_CHIS:

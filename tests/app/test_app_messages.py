@@ -149,14 +149,19 @@ def test_the_busy_indicator_shows_by_its_text_not_by_visible(document):
     dash._loop = Loop()
     changes = []
     document.on_change(
-        lambda e: changes.append((e.model, e.attr)) if isinstance(e, ModelChangedEvent) else None
+        lambda e: (
+            changes.append((e.model, e.attr, e.new)) if isinstance(e, ModelChangedEvent) else None
+        )
     )
     dash.controls.lambda_m.slider.value = 1.3
     timers[0][1]()
-    shown = [c for c in changes if c[1] == "text" and "busy" in c[0].css_classes]
+
+    def indicator_texts():
+        return [new for m, attr, new in changes if attr == "text" and m is dash.spinner.models()]
+
+    assert len(indicator_texts()) == 1 and "Computing" in indicator_texts()[0]  # shown
     pool.finish(0)
-    hidden = [c for c in changes if c[1] == "text" and "busy" in c[0].css_classes]
-    assert len(shown) == 1 and len(hidden) == 2
+    assert indicator_texts()[1:] == [""]  # hidden with the answer
     assert [c for c in changes if c[1] == "visible"] == []
     assert not dash.spinner.visible
 
