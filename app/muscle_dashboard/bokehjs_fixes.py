@@ -1,4 +1,4 @@
-"""Contained fixes for four costs that BokehJS 3.9 pays in the browser on a plot's updates.
+"""Contained fixes for five costs that BokehJS 3.9 pays in the browser on a plot's updates.
 
 1. **Position stylesheets rewritten.** Every renderer of a plot (each glyph renderer,
    axis, grid, title, legend) has a small ``<style>`` of its own that places its
@@ -43,11 +43,23 @@
    sets those two states in place when the entries, their items and labels are the ones
    in the legend already, and rebuilds otherwise.
 
+5. **Glyph renderers' elements moved with their data.** A glyph renderer's element (an
+   empty ``<div>`` in the frame's element) is placed on its glyph's data bounding box
+   (``GlyphView.bbox``, in the canvas's pixels though the element sits in the frame, so
+   off by the frame's corner). New data that moves a curve moves its box: a new
+   position stylesheet (fix 1 cannot skip it) and a restyle of that element, about 10 per
+   chi_BM answer at N = 17, in the middle of the paint. The fix places the element on the
+   frame (its parent) instead, whatever the data: the text changes only when the frame
+   does. Paired (benchmarks/browser_ab.py, 12 rounds): the page's style time per chi_BM
+   drag 61 -> 39 ms, per lambda_M drag 56 -> 37 ms, per typed chi_BM 10 -> 4 ms. Nothing
+   on this page reads those elements' geometry (BokehJS itself uses ``GlyphView.bbox``).
+
 All are installed in the page when its document is ready (:func:`install`), only on the
 BokehJS versions they were checked on (:data:`CHECKED`, read in the browser from
 ``Bokeh.version``), and not at all with ``MUSCLE_DASHBOARD_BOKEH_FIXES=0`` (as
 :mod:`.bokeh_fixes`). They reach BokehJS through ``Bokeh.require`` ("core/dom",
-"core/visuals/visual", "models/annotations/color_bar", "models/annotations/legend"),
+"core/visuals/visual", "models/annotations/color_bar", "models/annotations/legend",
+"models/renderers/glyph_renderer"),
 which is not a public API: hence the version gate. The upstream report:
 docs/upstream-bokehjs-position-stylesheets.md.
 """
@@ -68,10 +80,11 @@ __all__ = ["CHECKED", "SAME_TEXT", "install"]
 CHECKED = ("3.9.2",)
 
 #: the page's script; ``checked``: CHECKED. Sets window.__muscle_same_css,
-#: window.__muscle_no_css_visuals, window.__muscle_same_bar and window.__muscle_same_legend
-#: to whether the fixes are in use (the tests read them); the originals are kept as
-#: VisualProperties.prototype.__muscle_css_value, ColorBarView.prototype.
-#: __muscle_metrics_changed and LegendView.prototype.__muscle_render_items.
+#: window.__muscle_no_css_visuals, window.__muscle_same_bar, window.__muscle_same_legend
+#: and window.__muscle_frame_glyphs to whether the fixes are in use (the tests read
+#: them); the originals are kept as VisualProperties.prototype.__muscle_css_value,
+#: ColorBarView.prototype.__muscle_metrics_changed, LegendView.prototype.
+#: __muscle_render_items and GlyphRendererView.prototype.__muscle_update_position.
 SAME_TEXT = """
 const Sheet = checked.includes(Bokeh.version) ? Bokeh.require("core/dom").InlineStyleSheet : null;
 if (Sheet != null && !Sheet.prototype.__muscle_same_text) {
@@ -125,6 +138,22 @@ if (Legend != null && !Legend.prototype.__muscle_render_items) {
   };
 }
 window.__muscle_same_legend = Legend != null;
+const Glyphs = checked.includes(Bokeh.version)
+  ? Bokeh.require("models/renderers/glyph_renderer").GlyphRendererView : null;
+if (Glyphs != null && !Glyphs.prototype.__muscle_update_position) {
+  Glyphs.prototype.__muscle_update_position = Glyphs.prototype.update_position;
+  Glyphs.prototype.update_position = function () {
+    const {bbox} = this.plot_view.frame;
+    if (this.panel != null || bbox == null || !bbox.is_valid) {
+      return this.__muscle_update_position();
+    }
+    // the element sits in the frame's own element: on it, whatever the data
+    const {width, height} = bbox;
+    this.position.replace(
+      `:host { position: absolute; left: 0px; top: 0px; width: ${width}px; height: ${height}px; }`);
+  };
+}
+window.__muscle_frame_glyphs = Glyphs != null;
 """
 
 

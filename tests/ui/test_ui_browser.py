@@ -331,6 +331,9 @@ POSITION_WRITES = (
   const out = [];
   for (const plot of plots) {
     const sheets = plot.computed_renderer_views.map((r) => r.position?.el).filter(Boolean);
+    // a plot last painted before the fixes were installed places its glyphs anew once
+    plot.request_paint();
+    await new Promise((r) => requestAnimationFrame(() => setTimeout(r, 50)));
     let writes = 0;
     const observer = new MutationObserver((records) => { writes += records.length; });
     const what = {childList: true, characterData: true, subtree: true};
@@ -657,4 +660,61 @@ def test_an_answer_keeps_the_legends_entries_and_a_hidden_curve_stays_hidden(pag
 }"""
     )
     assert relabelled == [False, "relabelled"], relabelled
+    assert page.console_errors == []
+
+
+# The glyph renderers of the displayed plots: how many times their position stylesheets
+# were written since marked, and whether each element lies on its plot's frame.
+_GLYPH_SHEETS = (
+    _VIEWS
+    + """
+  const glyphs = [];
+  for (const v of all) {
+    if (!(v.model && v.frame && v.renderer_views && v.is_displayed)) continue;
+    for (const r of v.renderer_views.values())
+      if (r.model.type === "GlyphRenderer") glyphs.push([v, r]);
+  }
+"""
+)
+
+
+def test_new_data_does_not_move_the_glyph_renderers_elements(page, server):
+    # BokehJS placed each glyph renderer's (empty) element on its data's bounding box:
+    # every answer that moved a curve rewrote that renderer's position stylesheet and
+    # restyled its element (about 10 of them per chi_BM answer)
+    open_page(page, server)
+    wait_verdict(page, "splits")
+    page.wait_for_function("() => window.__muscle_frame_glyphs === true")
+    page.evaluate(
+        "async () => {"
+        + _GLYPH_SHEETS
+        + """
+  // a plot last painted before the fixes were installed places its glyphs anew once
+  for (const v of new Set(glyphs.map(([v]) => v))) v.request_paint();
+  await new Promise((r) => requestAnimationFrame(() => setTimeout(r, 50)));
+  window.__glyph_writes = 0;
+  const observer = new MutationObserver((records) => { window.__glyph_writes += records.length; });
+  for (const [, r] of glyphs)
+    observer.observe(r.position.el, {childList: true, characterData: true, subtree: true});
+  return glyphs.length;
+}"""
+    )
+    type_into(page, "chi_bm", "0.0015")  # every force-length curve and the spectrum move
+    wait_verdict(page, "stable")
+    page.wait_for_timeout(500)
+    placed = page.evaluate(
+        "() => {"
+        + _GLYPH_SHEETS
+        + """
+  const near = (a, b) => Math.abs(a - b) < 0.5;
+  const off = glyphs.filter(([v, r]) => {
+    const el = r.el.getBoundingClientRect(), canvas = v.canvas_view.el.getBoundingClientRect();
+    const f = v.frame.bbox;  // in the canvas's pixels
+    return !(near(el.left - canvas.left, f.left) && near(el.top - canvas.top, f.top)
+             && near(el.width, f.width) && near(el.height, f.height));
+  });
+  return {n: glyphs.length, writes: window.__glyph_writes, off: off.map(([, r]) => r.model.id)};
+}"""
+    )
+    assert placed["n"] >= 10 and placed["writes"] == 0 and placed["off"] == [], placed
     assert page.console_errors == []
