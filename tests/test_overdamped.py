@@ -172,6 +172,26 @@ def test_auto_leaves_bdf_for_rk45_where_bdf_stalls(monkeypatch):
     np.testing.assert_allclose(auto.stretch, rk45.stretch, atol=1e-7)
 
 
+def test_auto_goes_back_to_bdf_after_rk45_has_taken_it_past_a_stall():
+    # De Groote's chain with a stiff base material: BDF stalls at t = 4e-7 s (steps of
+    # 1e-13 s where segments come free of F_V's ends) and RK45, held to steps of 1e-6 s
+    # by its stability, used up 500,000 steps at t = 0.48 s of 6 (266 s)
+    muscle = Muscle(chi_bm=0.3, kappa_ratio=1e4, curves="degroote2016")
+    chain = Chain(muscle, lambda_m=1.15, model="overdamped")
+    res = simulate(chain, max_steps=20_000)
+    assert res.success and res.method == "bdf+rk45-overdamped" and res.n_jac > 0
+    assert res.n_steps < 5000
+    # the base material stabilises lambda_M = 1.15: back to the uniform chain
+    np.testing.assert_allclose(res.stretch[-1], 1.15, atol=1e-9)
+    # and the start agrees with RK45 alone (a second method), frame by frame
+    short = Chain(muscle, lambda_m=1.15, model="overdamped", t_end=3e-3, frames=7)
+    rk45, auto = simulate(short, method="rk45"), simulate(short)
+    assert rk45.success and auto.success and auto.method == "bdf+rk45-overdamped"
+    spread = np.ptp(rk45.stretch, axis=1)
+    assert spread[0] > 0.01 and spread[-1] < 0.5 * spread[0]  # a decay, not a still chain
+    np.testing.assert_allclose(auto.stretch, rk45.stretch, atol=1e-7)
+
+
 @pytest.mark.skipif(not kernels.enabled(), reason="numba is not available")
 @pytest.mark.parametrize("curves", ["sfu", "degroote2016", "thelen2003"])
 @pytest.mark.parametrize("chi, kappa", [(0.0, 1.0), (0.0015, 1.0), (0.05, 100.0), (0.3, 1000.0)])

@@ -15,10 +15,10 @@ the slow roots -K/c of the damped spectrum as its rates: at the paper's muscle a
 1 1/s, where explicit RK45 takes a few dozen steps. A stiff base material makes them
 fast (chi_BM = 0.05 and kappa/sigma0 = 1000: 1.8e4 1/s; RK45 reached t = 0.33 s of 6 in
 15 s at N = 4), so ``"auto"`` takes BDF with the exact Jacobian (:meth:`jacobian`) where
-RK45 would be held by stability rather than accuracy, and goes back to RK45 where BDF
-fails or stalls (:data:`WINDOW`). It integrates the deviations
-d_i = l_i - lambda_M, so that rtol bounds their error (a relative tolerance on l ~ 1
-would allow errors of 1e-6 in deviations of 1e-7).
+RK45 would be held by stability rather than accuracy; where BDF fails or stalls
+(:data:`WINDOW`), RK45 takes it :data:`RESCUE_STEPS` steps further and BDF goes on.
+It integrates the deviations d_i = l_i - lambda_M, so that rtol bounds their error (a
+relative tolerance on l ~ 1 would allow errors of 1e-6 in deviations of 1e-7).
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ from numpy.typing import NDArray
 
 from . import kernels
 from .chain import Chain
-from .integrate import Integration, step_through
+from .integrate import GAVE_UP, Integration, step_through
 from .muscle import HillForce
 from .runcontrol import Status, Watch
 
@@ -212,12 +212,28 @@ class OverdampedChain:
 
 #: "auto" leaves BDF for RK45 when BDF fails, or when its last WINDOW steps were on
 #: average shorter than SLOW times RK45's stability limit 3.3 / (eps0 max|k_i|) there.
-#: A safety net: the runs that needed it (BDF's steps at 1e-9 s where RK45 went on at
-#: 1e-4 s, with Thelen's curves or the sfu curve's end) were a balance that did not
-#: hold (F_V inverted past its top; Newton steps counting segments held at an end), and
-#: since those fixes no setting of benchmarks/overdamped_stiff.py reaches t_end only
-#: through it (De Groote's at chi_BM 0.3, kappa 1e4 takes it and stays at t = 0 either way)
+#: The runs that needed it (BDF's steps at 1e-9 s where RK45 went on at 1e-4 s, with
+#: Thelen's curves or the sfu curve's end) were a balance that did not hold (F_V
+#: inverted past its top; Newton steps counting segments held at an end), fixed since.
+#: De Groote's chain at chi_BM 0.3, kappa 1e4 still stalls BDF for good (steps of 1e-13
+#: s at t = 4e-7 s, where segments come free of F_V's ends: a kink in the rates that
+#: BDF's Newton iteration cannot converge across), and RK45, held by stability to steps
+#: of 1e-6 s (its fastest rate 3.2e6 1/s), used up the 500,000-step budget at t = 0.48 s
+#: of 6 (266 s). So RK45 takes only RESCUE_STEPS steps past the stall, and BDF goes on
+#: from there (again and again, within the run's budget).
 WINDOW, SLOW = 30, 1e-3
+RESCUE_STEPS = 200
+
+
+def _after(steps: int) -> Callable[[OdeSolver], bool]:
+    """A give-up test that ends a leg after ``steps`` steps."""
+    taken = [0]
+
+    def done(_solver: OdeSolver) -> bool:
+        taken[0] += 1
+        return taken[0] >= steps
+
+    return done
 
 
 def _slower_than_rk45(model: OverdampedChain, lam_m: float) -> Callable[[OdeSolver], bool]:
@@ -246,9 +262,11 @@ def solve_overdamped(
 
     ``method``: ``"rk45"``, ``"bdf"`` (scipy's, with :meth:`OverdampedChain.jacobian`)
     or ``"auto"``: BDF where RK45 would need more than STIFF_STEPS steps for stability
-    alone at the start, else RK45. Returns the solver's outcome, the stretches and the
-    strain rates (NaN where the balance has none); :func:`muscle_core.results.simulate`
-    checks the options and wraps these in a SimulationResult. ``watch`` (the run's
+    alone at the start, else RK45; a BDF that stalls is taken past the stall by
+    RESCUE_STEPS steps of RK45, then goes on (method ``"bdf+rk45"``). Returns the
+    solver's outcome, the stretches and the strain rates (NaN where the balance has
+    none); :func:`muscle_core.results.simulate` checks the options and wraps these in a
+    SimulationResult. ``watch`` (the run's
     budget) counts the accepted steps. ``atol`` (on the deviations l_i - lambda_M)
     defaults to :func:`default_atol`.
     """
@@ -264,7 +282,8 @@ def solve_overdamped(
     watch = watch if watch is not None else Watch()
     start = time.perf_counter()
     solver: BDF | RK45 | None = None
-    auto, jac_evals = method == "auto", 0
+    auto = method == "auto"
+    legs: list[BDF] = []  # every BDF leg, for its Jacobian evaluations
     if auto:
         stiff = model.stability_steps(lam0, chain.t_end) > STIFF_STEPS
         method = "bdf" if stiff else "rk45"
@@ -278,14 +297,23 @@ def solve_overdamped(
             jac = lambda t, d: model.jacobian(t, d + lam_m)  # noqa: E731
             solver = BDF(fun, 0.0, lam0 - lam_m, chain.t_end, rtol=rtol, atol=atol, jac=jac)
             slow = _slower_than_rk45(model, lam_m) if auto else None
+            legs.append(solver)
             t, dev, status, msg = step_through(solver, t_eval, watch, slow)
-            if auto and status == Status.FAILED:  # RK45 from where BDF got, for the rest
-                bdf = solver
-                rest = np.concatenate(([bdf.t], t_eval[t.size :]))
-                solver = RK45(fun, bdf.t, bdf.y, chain.t_end, rtol=rtol, atol=atol)
-                t2, dev2, status, msg = step_through(solver, rest, watch)
+            while auto and status == Status.FAILED:
+                # RK45 from where BDF got, past what stalled it, then BDF again
+                rest = np.concatenate(([solver.t], t_eval[t.size :]))
+                solver = RK45(fun, solver.t, solver.y, chain.t_end, rtol=rtol, atol=atol)
+                t2, dev2, status, msg = step_through(solver, rest, watch, _after(RESCUE_STEPS))
                 t, dev = np.concatenate((t, t2[1:])), np.concatenate((dev, dev2[1:]))
-                method, jac_evals = "bdf+rk45", bdf.njev
+                method = "bdf+rk45"
+                if status != Status.FAILED or msg != GAVE_UP:
+                    break  # the end, the budget, or RK45 itself failed
+                rest = np.concatenate(([solver.t], t_eval[t.size :]))
+                solver = BDF(fun, solver.t, solver.y, chain.t_end, rtol=rtol, atol=atol, jac=jac)
+                legs.append(solver)
+                slow = _slower_than_rk45(model, lam_m)
+                t2, dev2, status, msg = step_through(solver, rest, watch, slow)
+                t, dev = np.concatenate((t, t2[1:])), np.concatenate((dev, dev2[1:]))
         lam = dev + lam_m
     except ValueError as exc:
         t, lam, status, msg = t_eval[:1], lam0[None, :], Status.FAILED, str(exc)
@@ -299,8 +327,7 @@ def solve_overdamped(
                 rate[j] = model.rates(lam[j])[0]
         except ValueError:  # a frame the balance cannot hold keeps NaN from there on
             pass
-    if isinstance(solver, BDF):
-        jac_evals = solver.njev
+    jac_evals = sum(leg.njev for leg in legs)
     run = Integration(
         t, lam, status, msg, f"{method}-overdamped", watch.steps, model.n_rhs, jac_evals, wall
     )
