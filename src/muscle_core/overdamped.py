@@ -266,9 +266,8 @@ def solve_overdamped(
     RESCUE_STEPS steps of RK45, then goes on (method ``"bdf+rk45"``). Returns the
     solver's outcome, the stretches and the strain rates (NaN where the balance has
     none); :func:`muscle_core.results.simulate` checks the options and wraps these in a
-    SimulationResult. ``watch`` (the run's
-    budget) counts the accepted steps. ``atol`` (on the deviations l_i - lambda_M)
-    defaults to :func:`default_atol`.
+    SimulationResult. ``watch`` (the run's budget) counts the accepted steps. ``atol``
+    (on the deviations l_i - lambda_M) defaults to :func:`default_atol`.
     """
     from scipy.integrate import BDF, RK45
 
