@@ -331,17 +331,26 @@ POSITION_WRITES = (
   const out = [];
   for (const plot of plots) {
     const sheets = plot.computed_renderer_views.map((r) => r.position?.el).filter(Boolean);
-    // a plot last painted before the fixes were installed places its glyphs anew once
-    plot.request_paint();
-    await new Promise((r) => requestAnimationFrame(() => setTimeout(r, 50)));
-    let writes = 0;
+    // painted now, in this task (request_paint's throttle could land a paint anywhere):
+    // first once, as a plot last painted before the fixes were installed places its
+    // glyphs anew once; then observed
+    plot.invalidate_painters();
+    plot.repaint();
+    let writes = 0, painted = 0;
     const observer = new MutationObserver((records) => { writes += records.length; });
     const what = {childList: true, characterData: true, subtree: true};
     for (const el of sheets) observer.observe(el, what);
-    plot.request_paint();  // every renderer paints (and places its element)
-    await new Promise((r) => requestAnimationFrame(() => setTimeout(r, 50)));
+    const paint = plot._actual_paint;
+    plot._actual_paint = function (...a) { painted++; return paint.apply(this, a); };
+    try {
+      plot.invalidate_painters();  // every renderer paints (and places its element)
+      plot.repaint();
+    } finally {
+      delete plot._actual_paint;
+    }
+    await new Promise((r) => setTimeout(r, 0));  // the observer's records
     observer.disconnect();
-    out.push({sheets: sheets.length, writes,
+    out.push({sheets: sheets.length, writes, painted,
               texts: sheets.map((el) => el.textContent.includes(":host")).every(Boolean)});
   }
   return out;
@@ -358,7 +367,7 @@ def test_a_repaint_does_not_rewrite_the_renderers_position_stylesheets(page, ser
     assert len(plots) >= 3, plots
     for plot in plots:
         assert plot["sheets"] >= 5 and plot["texts"], plot
-        assert plot["writes"] == 0, plot
+        assert plot["writes"] == 0 and plot["painted"] == 1, plot
     assert page.evaluate("() => window.__muscle_same_css") is True
 
 
@@ -689,9 +698,14 @@ def test_new_data_does_not_move_the_glyph_renderers_elements(page, server):
         "async () => {"
         + _GLYPH_SHEETS
         + """
-  // a plot last painted before the fixes were installed places its glyphs anew once
-  for (const v of new Set(glyphs.map(([v]) => v))) v.request_paint();
-  await new Promise((r) => requestAnimationFrame(() => setTimeout(r, 50)));
+  // a plot last painted before the fixes were installed places its glyphs anew once:
+  // painted now, before the observers
+  for (const v of new Set(glyphs.map(([v]) => v))) {
+    v.invalidate_painters();
+    v.repaint();
+  }
+  await new Promise((r) => setTimeout(r, 0));
+  window.__glyph_views = glyphs.map(([, r]) => r);
   window.__glyph_writes = 0;
   const observer = new MutationObserver((records) => { window.__glyph_writes += records.length; });
   for (const [, r] of glyphs)
@@ -713,8 +727,13 @@ def test_new_data_does_not_move_the_glyph_renderers_elements(page, server):
     return !(near(el.left - canvas.left, f.left) && near(el.top - canvas.top, f.top)
              && near(el.width, f.width) && near(el.height, f.height));
   });
-  return {n: glyphs.length, writes: window.__glyph_writes, off: off.map(([, r]) => r.model.id)};
+  // the views observed are the ones the answer painted (none rebuilt)
+  const same = glyphs.length === window.__glyph_views.length
+    && glyphs.every(([, r]) => window.__glyph_views.includes(r));
+  return {n: glyphs.length, same, writes: window.__glyph_writes,
+          off: off.map(([, r]) => r.model.id)};
 }"""
     )
-    assert placed["n"] >= 10 and placed["writes"] == 0 and placed["off"] == [], placed
+    assert placed["n"] >= 10 and placed["same"], placed
+    assert placed["writes"] == 0 and placed["off"] == [], placed
     assert page.console_errors == []
