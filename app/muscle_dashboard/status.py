@@ -30,7 +30,8 @@ _GREEN, _RED, _AMBER = "#1a7f37", "#c62828", "#b26a00"
 def _num(x: float | None, unit: str = "", digits: int = 3) -> str:
     if x is None or not math.isfinite(x):
         return "n/a"
-    return f"{x:.{digits}g}{' ' + unit if unit else ''}"
+    # + 0.0: a zero without its sign (an undamped rate of -0.0 read "-0 1/s")
+    return f"{x + 0.0:.{digits}g}{' ' + unit if unit else ''}"
 
 
 def kinked_bounds(rep: StabilityReport) -> tuple[float, float] | None:

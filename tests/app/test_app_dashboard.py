@@ -375,3 +375,11 @@ def test_a_page_without_a_session_shows_a_threads_answer_on_its_own_loop():
     # no loop: in place, as before (scripts and the in-process tests)
     dashboard_module.Dashboard(executor=None)._dispatch(lambda: seen.append(threading.get_ident()))
     assert seen[-1] == threading.get_ident()
+
+
+def test_a_zero_rate_shows_without_a_sign():
+    # De Groote's stiff overdamped chain has an undamped max Re of -0.0: "-0 1/s" before
+    from muscle_dashboard.status import _num
+
+    assert _num(-0.0, "1/s") == "0 1/s"
+    assert _num(-2.5e-3, "1/s") == "-0.0025 1/s" and _num(None) == "n/a"
